@@ -1,0 +1,328 @@
+"""The immutable description of a musculoskeletal model.
+
+One loader (:mod:`mrsolve.models.osim`) turns an `.osim` file into a
+:class:`Model`; everything downstream (URDF conversion, kinematics, inverse
+dynamics, muscle paths) is a function of it. SI units throughout: metres,
+kilograms, newtons, seconds, radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .functions import Constant, Function
+
+
+def frozen_array(values, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """A read-only float64 copy of `values`, optionally reshaped."""
+    a = np.array(values, dtype=float)
+    if shape is not None:
+        a = a.reshape(shape)
+    a.setflags(write=False)
+    return a
+
+
+def rotation_body_xyz(angles) -> np.ndarray:
+    """Rotation matrix of a body-fixed (intrinsic) x-y-z sequence [rad], the
+    convention of OpenSim's ``orientation`` properties: R = Rx(a) Ry(b) Rz(c)."""
+    a, b, c = (float(v) for v in angles)
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+    ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
+    return rx @ ry @ rz
+
+
+@dataclass(frozen=True, eq=False)
+class Transform:
+    """A rigid transform from a child frame to its parent frame.
+
+    Attributes:
+        rotation: (3, 3) rotation matrix, child axes expressed in the parent.
+        translation: (3,) child origin in the parent frame [m].
+    """
+
+    rotation: np.ndarray = field(default_factory=lambda: frozen_array(np.eye(3)))
+    translation: np.ndarray = field(default_factory=lambda: frozen_array(np.zeros(3)))
+
+    @staticmethod
+    def from_xyz(translation, orientation) -> Transform:
+        """From OpenSim's translation [m] and body-fixed x-y-z orientation [rad]."""
+        return Transform(frozen_array(rotation_body_xyz(orientation)), frozen_array(translation))
+
+    def compose(self, other: Transform) -> Transform:
+        """``self * other``: other's child frame expressed in self's parent frame."""
+        return Transform(
+            frozen_array(self.rotation @ other.rotation),
+            frozen_array(self.rotation @ other.translation + self.translation),
+        )
+
+    def inverse(self) -> Transform:
+        rt = self.rotation.T
+        return Transform(frozen_array(rt), frozen_array(-rt @ self.translation))
+
+    def matrix(self) -> np.ndarray:
+        """4x4 homogeneous matrix."""
+        m = np.eye(4)
+        m[:3, :3] = self.rotation
+        m[:3, 3] = self.translation
+        return m
+
+
+@dataclass(frozen=True, eq=False)
+class MeshGeometry:
+    """A visual mesh attached to a body.
+
+    Attributes:
+        file: The mesh file name as written in the model (e.g. ``femur_r.vtp``).
+        scale: (3,) scale factors applied to the mesh vertices.
+        offset: Pose of the mesh frame in the body frame.
+        color: (3,) RGB in [0, 1].
+        opacity: In [0, 1].
+    """
+
+    file: str
+    scale: np.ndarray
+    offset: Transform = field(default_factory=Transform)
+    color: np.ndarray = field(default_factory=lambda: frozen_array([1.0, 1.0, 1.0]))
+    opacity: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A rigid body.
+
+    Attributes:
+        name: Body name (``ground`` for the inertial frame).
+        mass: [kg].
+        mass_center: (3,) centre of mass in the body frame [m].
+        inertia: (3, 3) inertia about the centre of mass, body axes [kg m^2].
+        meshes: Visual geometry.
+    """
+
+    name: str
+    mass: float
+    mass_center: np.ndarray
+    inertia: np.ndarray
+    meshes: tuple[MeshGeometry, ...] = ()
+
+
+@dataclass(frozen=True)
+class Coordinate:
+    """A generalized coordinate of the model.
+
+    Attributes:
+        name: Coordinate name, as in IK files.
+        joint: Name of the joint that owns it.
+        motion_type: ``rotational`` [rad] or ``translational`` [m]; IK files
+            in degrees convert only rotational coordinates.
+        default_value: [rad] or [m].
+        range: (min, max) [rad] or [m].
+        locked: Held at ``default_value`` whatever a motion file says.
+        clamped: Values are clamped to ``range``.
+    """
+
+    name: str
+    joint: str
+    motion_type: Literal["rotational", "translational", "coupled"]
+    default_value: float
+    range: tuple[float, float]
+    locked: bool = False
+    clamped: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class TransformAxis:
+    """One axis of a joint's spatial transform (OpenSim's ``TransformAxis``).
+
+    Attributes:
+        kind: ``rotation`` (function value in [rad]) or ``translation`` [m].
+        axis: (3,) unit axis. Rotation axes are successive body-fixed axes;
+            translation axes are expressed in the joint's parent frame.
+        coordinate: The coordinate the function takes, or None when constant.
+        function: Displacement as a function of the coordinate value.
+    """
+
+    kind: Literal["rotation", "translation"]
+    axis: np.ndarray
+    coordinate: str | None
+    function: Function
+
+    @property
+    def is_constant(self) -> bool:
+        return self.coordinate is None or isinstance(self.function, Constant)
+
+
+@dataclass(frozen=True, eq=False)
+class Joint:
+    """A joint between a parent and a child body.
+
+    Every supported OpenSim joint type (CustomJoint, PinJoint, SliderJoint,
+    UniversalJoint, BallJoint, GimbalJoint, PlanarJoint, FreeJoint,
+    WeldJoint) is expressed as OpenSim's spatial transform: up to three
+    rotations followed by up to three translations, so that
+    ``X_parentbody_childbody = parent_offset * X_FM(q) * child_offset^-1``
+    with ``X_FM = [R1 R2 R3 | t1 + t2 + t3]``.
+
+    Attributes:
+        name: Joint name.
+        type: OpenSim class name (``CustomJoint``, ``PinJoint``, ...).
+        parent: Parent body name.
+        child: Child body name.
+        parent_offset: Joint frame F in the parent body frame.
+        child_offset: Joint frame M in the child body frame.
+        axes: Rotation axes first (in order), then translation axes.
+        coordinates: Names of the coordinates this joint owns.
+    """
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    parent_offset: Transform
+    child_offset: Transform
+    axes: tuple[TransformAxis, ...]
+    coordinates: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class PathPoint:
+    """A fixed muscle path point.
+
+    Attributes:
+        name: Point name.
+        body: Body the point is fixed in.
+        location: (3,) in the body frame [m].
+    """
+
+    name: str
+    body: str
+    location: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class ConditionalPathPoint(PathPoint):
+    """A path point that is part of the path only while ``coordinate`` lies in
+    ``range`` (inclusive) [rad or m]."""
+
+    coordinate: str = ""
+    range: tuple[float, float] = (-np.inf, np.inf)
+
+
+@dataclass(frozen=True, eq=False)
+class MovingPathPoint(PathPoint):
+    """A path point whose location in its body frame is a function of one
+    coordinate per axis. ``location`` holds the value at default coordinates
+    and is not used for kinematics.
+
+    Attributes:
+        functions: (x, y, z) location functions [m].
+        coordinates: (x, y, z) coordinate names the functions take (None where
+            the function is constant).
+    """
+
+    functions: tuple[Function, Function, Function] = (Constant(0.0),) * 3
+    coordinates: tuple[str | None, str | None, str | None] = (None, None, None)
+
+
+@dataclass(frozen=True, eq=False)
+class Muscle:
+    """A Hill-type muscle-tendon actuator.
+
+    Attributes:
+        name: Muscle name.
+        type: OpenSim class name (Millard2012EquilibriumMuscle, ...).
+        max_isometric_force: F_M^0 [N].
+        optimal_fiber_length: l_M^0 [m].
+        tendon_slack_length: l_T^s [m].
+        pennation_angle_at_optimal: alpha_0 [rad].
+        max_contraction_velocity: v_M^max [optimal fiber lengths / s].
+        activation_time_constant: [s], None when the file has none.
+        deactivation_time_constant: [s], None when the file has none.
+        path: Path points from origin to insertion.
+        properties: Other numeric properties of the file (curve parameters,
+            tendon strain, ...), by OpenSim property name.
+    """
+
+    name: str
+    type: str
+    max_isometric_force: float
+    optimal_fiber_length: float
+    tendon_slack_length: float
+    pennation_angle_at_optimal: float
+    max_contraction_velocity: float
+    activation_time_constant: float | None
+    deactivation_time_constant: float | None
+    path: tuple[PathPoint, ...]
+    properties: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class Marker:
+    """A model marker fixed in a body, location [m] in the body frame."""
+
+    name: str
+    body: str
+    location: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A whole model, as read from one `.osim` file.
+
+    Attributes:
+        name: Model name.
+        source: Path of the file it was read from.
+        version: Document version (30000 or 40000 style integers).
+        gravity: (3,) gravity in ground [m/s^2].
+        bodies: Ground first, then the bodies in tree order (parents first).
+        joints: One per non-ground body, in the same order as ``bodies[1:]``.
+        coordinates: All coordinates, in the order of the joints.
+        muscles: Muscles in file order.
+        markers: Markers in file order.
+        ignored: Descriptions of unsupported elements dropped on request.
+    """
+
+    name: str
+    source: str
+    version: int
+    gravity: np.ndarray
+    bodies: tuple[Body, ...]
+    joints: tuple[Joint, ...]
+    coordinates: tuple[Coordinate, ...]
+    muscles: tuple[Muscle, ...]
+    markers: tuple[Marker, ...] = ()
+    ignored: tuple[str, ...] = ()
+
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(f"no body {name!r}; bodies: {', '.join(b.name for b in self.bodies)}")
+
+    def coordinate(self, name: str) -> Coordinate:
+        for c in self.coordinates:
+            if c.name == name:
+                return c
+        raise KeyError(f"no coordinate {name!r}; coordinates: {', '.join(self.coordinate_names)}")
+
+    def muscle(self, name: str) -> Muscle:
+        for m in self.muscles:
+            if m.name == name:
+                return m
+        raise KeyError(f"no muscle {name!r}; muscles: {', '.join(self.muscle_names)}")
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.coordinates)
+
+    @property
+    def muscle_names(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.muscles)
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.bodies)

@@ -1,0 +1,638 @@
+"""Read OpenSim `.osim` documents (format 30000 and 40000) into a :class:`Model`,
+without the OpenSim library.
+
+The reader refuses up front what it cannot model: an unknown joint or
+function type, a wrap object on a muscle path, a kinematic constraint or a
+passive force element. The last three can be dropped on request
+(``ignore_unsupported=True``); a warning then names each one.
+"""
+
+from __future__ import annotations
+
+import posixpath
+import warnings
+import xml.etree.ElementTree as ET
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import ModelFileError, UnsupportedElementError
+from .functions import Constant, Function, LinearFunction, find_function, parse_function
+from .model import (
+    Body,
+    ConditionalPathPoint,
+    Coordinate,
+    Joint,
+    Marker,
+    MeshGeometry,
+    Model,
+    MovingPathPoint,
+    Muscle,
+    PathPoint,
+    Transform,
+    TransformAxis,
+    frozen_array,
+)
+
+__all__ = ["read_osim", "JOINT_TYPES", "MUSCLE_TYPES"]
+
+_X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+
+# Joint types with fixed axes, as (kind, axis) in coordinate order; every one
+# maps onto OpenSim's spatial transform (rotations, then translations in F).
+_FIXED_AXES: dict[str, tuple[tuple[str, tuple[float, float, float]], ...]] = {
+    "WeldJoint": (),
+    "PinJoint": (("rotation", _Z),),
+    "SliderJoint": (("translation", _X),),
+    "UniversalJoint": (("rotation", _X), ("rotation", _Y)),
+    "BallJoint": (("rotation", _X), ("rotation", _Y), ("rotation", _Z)),
+    "GimbalJoint": (("rotation", _X), ("rotation", _Y), ("rotation", _Z)),
+    "PlanarJoint": (("rotation", _Z), ("translation", _X), ("translation", _Y)),
+    "FreeJoint": (
+        ("rotation", _X),
+        ("rotation", _Y),
+        ("rotation", _Z),
+        ("translation", _X),
+        ("translation", _Y),
+        ("translation", _Z),
+    ),
+}
+JOINT_TYPES: tuple[str, ...] = ("CustomJoint", *_FIXED_AXES)
+
+MUSCLE_TYPES: tuple[str, ...] = (
+    "Millard2012EquilibriumMuscle",
+    "Millard2012AccelerationMuscle",
+    "Thelen2003Muscle",
+    "DeGrooteFregly2016Muscle",
+    "RigidTendonMuscle",
+    "Schutte1993Muscle_Deprecated",
+    "Delp1990Muscle_Deprecated",
+    "Thelen2003Muscle_Deprecated",
+    "McKibbenActuator",
+)
+# Force elements that add forces of their own and so change inverse dynamics.
+_PASSIVE_FORCES = (
+    "CoordinateLimitForce",
+    "SpringGeneralizedForce",
+    "PointToPointSpring",
+    "BushingForce",
+    "ExpressionBasedBushingForce",
+    "ExpressionBasedCoordinateForce",
+    "ElasticFoundationForce",
+    "HuntCrossleyForce",
+    "SmoothSphereHalfSpaceForce",
+    "Ligament",
+    "Blankevoort1991Ligament",
+    "PrescribedForce",
+)
+_MUSCLE_PARAMETERS = (
+    "max_isometric_force",
+    "optimal_fiber_length",
+    "tendon_slack_length",
+    "pennation_angle_at_optimal",
+    "max_contraction_velocity",
+)
+# OpenSim's defaults where a file leaves the property out.
+_MUSCLE_DEFAULTS = {"pennation_angle_at_optimal": 0.0, "max_contraction_velocity": 10.0}
+
+
+def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
+    """Read an OpenSim model file.
+
+    Args:
+        path: The `.osim` file (OpenSim 3 or 4 document format).
+        ignore_unsupported: Drop wrap objects, constraints and passive force
+            elements with a warning instead of raising.
+
+    Raises:
+        ModelFileError: The file is missing, is not well-formed XML, or uses an
+            unknown joint, function or muscle path element.
+        UnsupportedElementError: An element that changes the mechanics is
+            present and ``ignore_unsupported`` is false.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(str(path), "", "file not found")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ModelFileError(str(path), "", f"malformed XML ({e})") from None
+    model_elem = root.find("Model") if root.tag == "OpenSimDocument" else None
+    if model_elem is None:
+        raise ModelFileError(
+            str(path), f"<{root.tag}>", "not an OpenSim model: expected <OpenSimDocument><Model>"
+        )
+    try:
+        version = int(root.get("Version", "40000"))
+    except ValueError:
+        raise ModelFileError(str(path), "<OpenSimDocument>", "Version is not an integer") from None
+    reader = _Reader(path, model_elem, version, ignore_unsupported)
+    return reader.read()
+
+
+class _Reader:
+    """One pass over one document; holds the file name for error messages."""
+
+    def __init__(self, path: Path, model: ET.Element, version: int, ignore: bool):
+        self.path = str(path)
+        self.m = model
+        self.v4 = version >= 40000
+        self.version = version
+        self.ignore = ignore
+        self.ignored: list[str] = []
+        # Component path -> (body name, transform of the frame in the body).
+        self.frames: dict[str, tuple[str, Transform]] = {}
+        self.joint_coordinates: dict[str, tuple[Coordinate, ...]] = {}
+
+    # ---- small parsing helpers -------------------------------------------------
+    def err(self, elem: ET.Element | None, problem: str) -> ModelFileError:
+        return ModelFileError(self.path, _describe(elem), problem)
+
+    def floats(self, elem: ET.Element, tag: str, n: int, default=None) -> np.ndarray:
+        child = elem.find(tag)
+        if child is None or not (child.text or "").strip():
+            if default is None:
+                raise self.err(elem, f"missing <{tag}> ({n} numbers)")
+            return np.array(default, dtype=float)
+        try:
+            values = np.array(child.text.split(), dtype=float)
+        except ValueError:
+            raise self.err(elem, f"<{tag}> is not {n} numbers: {child.text.strip()!r}") from None
+        if values.size != n:
+            raise self.err(elem, f"<{tag}> has {values.size} numbers, expected {n}")
+        if not np.all(np.isfinite(values)):
+            raise self.err(elem, f"<{tag}> holds a non-finite number")
+        return values
+
+    def number(self, elem: ET.Element, tag: str, default: float | None = None) -> float | None:
+        child = elem.find(tag)
+        if child is None or not (child.text or "").strip():
+            return default
+        try:
+            return float(child.text)
+        except ValueError:
+            raise self.err(elem, f"<{tag}> is not a number: {child.text.strip()!r}") from None
+
+    def unsupported(self, elem: ET.Element, owner: str, why: str) -> None:
+        what = f"{_describe(elem)} in {owner}"
+        if not self.ignore:
+            raise UnsupportedElementError(
+                self.path, what, f"{why}; pass --ignore-unsupported to drop it"
+            )
+        self.ignored.append(what)
+        warnings.warn(f"{self.path}: ignored {what}: {why}", stacklevel=4)
+
+    def function(self, parent: ET.Element, owner: str) -> Function:
+        return find_function(parent, self.path, owner)
+
+    # ---- the model -------------------------------------------------------------
+    def read(self) -> Model:
+        gravity = self.floats(self.m, "gravity", 3, default=(0.0, -9.80665, 0.0))
+        if self.v4:
+            bodies, joints = self.read_bodies_v4()
+        else:
+            bodies, joints = self.read_bodies_v3()
+        bodies, joints = self.tree_order(bodies, joints)
+        coordinates = tuple(c for j in joints for c in self.joint_coordinates[j.name])
+        muscles = self.read_muscles({c.name for c in coordinates}, {b.name for b in bodies})
+        markers = self.read_markers()
+        self.check_constraints()
+        return Model(
+            name=self.m.get("name", Path(self.path).stem),
+            source=self.path,
+            version=self.version,
+            gravity=frozen_array(gravity),
+            bodies=bodies,
+            joints=joints,
+            coordinates=coordinates,
+            muscles=muscles,
+            markers=markers,
+            ignored=tuple(self.ignored),
+        )
+
+    def tree_order(self, bodies: dict[str, Body], joints: list[Joint]):
+        """Bodies and joints breadth first from ground, file order within a
+        level: the order of OpenSim's mobilized bodies (and of its inverse
+        dynamics output columns)."""
+        by_parent: dict[str, list[Joint]] = {}
+        for j in joints:
+            if j.parent not in bodies:
+                raise self.err(None, f"joint {j.name!r} names parent {j.parent!r}, no such body")
+            by_parent.setdefault(j.parent, []).append(j)
+        children = [j.child for j in joints]
+        for name in set(children):
+            if children.count(name) > 1:
+                raise self.err(None, f"body {name!r} is the child of more than one joint (a loop)")
+        order, ordered_joints = ["ground"], []
+        queue = deque(["ground"])
+        while queue:
+            for j in by_parent.get(queue.popleft(), []):
+                ordered_joints.append(j)
+                order.append(j.child)
+                queue.append(j.child)
+        unreached = [b for b in bodies if b not in order]
+        if unreached:
+            raise self.err(
+                None, f"bodies not connected to ground by joints: {', '.join(unreached)}"
+            )
+        return tuple(bodies[b] for b in order), tuple(ordered_joints)
+
+    # ---- OpenSim 4 -------------------------------------------------------------
+    def read_bodies_v4(self):
+        bodies: dict[str, Body] = {}
+        ground = self.m.find("Ground")
+        self.frames["/ground"] = ("ground", Transform())
+        bodies["ground"] = Body(
+            "ground",
+            0.0,
+            frozen_array(np.zeros(3)),
+            frozen_array(np.zeros((3, 3))),
+            self.meshes_v4(ground, "ground") if ground is not None else (),
+        )
+        for b in _objects(self.m, "BodySet"):
+            name = b.get("name", "")
+            if b.tag != "Body":
+                raise self.err(b, "unsupported body type; expected <Body>")
+            self.frames[f"/bodyset/{name}"] = (name, Transform())
+            bodies[name] = self.body(b, name, self.inertia_v4(b))
+        # Offset frames owned by joints or by the model's components.
+        joint_elems = list(_objects(self.m, "JointSet"))
+        pending = []
+        for j in joint_elems:
+            frames = j.find("frames")
+            for f in frames if frames is not None else ():
+                pending.append((f"/jointset/{j.get('name')}", f))
+        for owner in self.m.findall("./BodySet/objects/Body"):
+            comps = owner.find("components")
+            for f in comps if comps is not None else ():
+                pending.append((f"/bodyset/{owner.get('name')}", f))
+        comps = self.m.find("./ComponentSet/objects")
+        for f in comps if comps is not None else ():
+            pending.append(("/componentset", f))
+        self.resolve_offset_frames(pending)
+        joints = [self.joint_v4(j) for j in joint_elems]
+        return bodies, joints
+
+    def resolve_offset_frames(self, pending):
+        """Offset frames may name each other as parents, in any order."""
+        while pending:
+            progress = []
+            for owner_path, f in pending:
+                if f.tag != "PhysicalOffsetFrame":
+                    progress.append((owner_path, f))
+                    continue
+                fpath = f"{owner_path}/{f.get('name')}"
+                parent_path = _resolve(fpath, _text(f, "socket_parent"))
+                if parent_path not in self.frames:
+                    continue
+                body, x_parent = self.frames[parent_path]
+                x = Transform.from_xyz(
+                    self.floats(f, "translation", 3, (0, 0, 0)),
+                    self.floats(f, "orientation", 3, (0, 0, 0)),
+                )
+                self.frames[fpath] = (body, x_parent.compose(x))
+                progress.append((owner_path, f))
+            if not progress:
+                owner_path, f = pending[0]
+                raise self.err(f, f"parent frame {_text(f, 'socket_parent')!r} not found")
+            pending = [p for p in pending if p not in progress]
+
+    def frame(self, owner_path: str, socket: str, elem: ET.Element) -> tuple[str, Transform]:
+        path = _resolve(owner_path, socket)
+        if path not in self.frames:
+            raise self.err(elem, f"frame {socket!r} not found (resolved to {path})")
+        return self.frames[path]
+
+    def inertia_v4(self, b: ET.Element) -> np.ndarray:
+        xx, yy, zz, xy, xz, yz = self.floats(b, "inertia", 6, (0, 0, 0, 0, 0, 0))
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+    def body(self, b: ET.Element, name: str, inertia: np.ndarray) -> Body:
+        mass = self.number(b, "mass", 0.0)
+        if mass < 0:
+            raise self.err(b, f"negative mass {mass}")
+        meshes = self.meshes_v4(b, name) if self.v4 else self.meshes_v3(b)
+        return Body(
+            name,
+            mass,
+            frozen_array(self.floats(b, "mass_center", 3, (0, 0, 0))),
+            frozen_array(inertia),
+            meshes,
+        )
+
+    def meshes_v4(self, b: ET.Element, name: str) -> tuple[MeshGeometry, ...]:
+        out = []
+        for g in b.findall("./attached_geometry/Mesh"):
+            file = _text(g, "mesh_file")
+            if not file:
+                continue
+            socket = _text(g, "socket_frame") or ".."
+            frame_path = _resolve(f"/bodyset/{name}/{g.get('name')}", socket)
+            offset = self.frames.get(frame_path, (name, Transform()))[1]
+            out.append(
+                MeshGeometry(
+                    file,
+                    frozen_array(self.floats(g, "scale_factors", 3, (1, 1, 1))),
+                    offset,
+                    frozen_array(self.floats(g, "Appearance/color", 3, (1, 1, 1))),
+                    self.number(g, "Appearance/opacity", 1.0),
+                )
+            )
+        return tuple(out)
+
+    def joint_v4(self, j: ET.Element) -> Joint:
+        name = j.get("name", "")
+        jpath = f"/jointset/{name}"
+        parent, x_parent = self.frame(jpath, _text(j, "socket_parent_frame"), j)
+        child, x_child = self.frame(jpath, _text(j, "socket_child_frame"), j)
+        coord_elems = j.findall("./coordinates/Coordinate")
+        return self.joint(j, name, parent, child, x_parent, x_child, coord_elems)
+
+    # ---- OpenSim 3 -------------------------------------------------------------
+    def read_bodies_v3(self):
+        bodies: dict[str, Body] = {}
+        joints = []
+        for b in _objects(self.m, "BodySet"):
+            name = b.get("name", "")
+            xx, yy, zz, xy, xz, yz = (
+                self.number(b, f"inertia_{k}", 0.0) for k in ("xx", "yy", "zz", "xy", "xz", "yz")
+            )
+            inertia = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+            bodies[name] = self.body(b, name, inertia)
+            self.frames[f"/bodyset/{name}"] = (name, Transform())
+            jelem = b.find("Joint")
+            jelem = jelem[0] if jelem is not None and len(jelem) else None
+            if jelem is None:
+                if name != "ground":
+                    raise self.err(b, "body has no joint")
+                continue
+            if (_text(jelem, "reverse") or "false").lower() == "true":
+                raise self.err(jelem, "reversed joints are not supported; set <reverse>false")
+            parent = _text(jelem, "parent_body")
+            x_parent = Transform.from_xyz(
+                self.floats(jelem, "location_in_parent", 3, (0, 0, 0)),
+                self.floats(jelem, "orientation_in_parent", 3, (0, 0, 0)),
+            )
+            x_child = Transform.from_xyz(
+                self.floats(jelem, "location", 3, (0, 0, 0)),
+                self.floats(jelem, "orientation", 3, (0, 0, 0)),
+            )
+            coord_elems = jelem.findall("./CoordinateSet/objects/Coordinate")
+            joints.append(
+                self.joint(
+                    jelem, jelem.get("name", ""), parent, name, x_parent, x_child, coord_elems
+                )
+            )
+        if "ground" not in bodies:
+            raise self.err(self.m, "no body named ground")
+        return bodies, joints
+
+    def meshes_v3(self, b: ET.Element) -> tuple[MeshGeometry, ...]:
+        vis = b.find("VisibleObject")
+        if vis is None:
+            return ()
+        body_scale = self.floats(vis, "scale_factors", 3, (1, 1, 1))
+        out = []
+        for g in vis.findall("./GeometrySet/objects/DisplayGeometry"):
+            file = _text(g, "geometry_file")
+            if not file:
+                continue
+            t = self.floats(g, "transform", 6, (0, 0, 0, 0, 0, 0))
+            out.append(
+                MeshGeometry(
+                    file,
+                    frozen_array(body_scale * self.floats(g, "scale_factors", 3, (1, 1, 1))),
+                    Transform.from_xyz(t[3:], t[:3]),
+                    frozen_array(self.floats(g, "color", 3, (1, 1, 1))),
+                    self.number(g, "opacity", 1.0),
+                )
+            )
+        for file in (_text(vis, "geometry_files") or "").split():
+            out.append(MeshGeometry(file, frozen_array(body_scale)))
+        return tuple(out)
+
+    # ---- joints and coordinates (both formats) -----------------------------------
+    def joint(self, j, name, parent, child, x_parent, x_child, coord_elems) -> Joint:
+        jtype = j.tag
+        if jtype not in JOINT_TYPES:
+            raise self.err(j, f"unsupported joint type; supported: {', '.join(JOINT_TYPES)}")
+        coord_names = [c.get("name", "") for c in coord_elems]
+        if jtype == "CustomJoint":
+            axes = self.spatial_transform(j, name, set(coord_names))
+        else:
+            spec = _FIXED_AXES[jtype]
+            if len(coord_names) != len(spec):
+                raise self.err(
+                    j, f"{jtype} needs {len(spec)} coordinates, the file lists {len(coord_names)}"
+                )
+            axes = tuple(
+                TransformAxis(kind, frozen_array(axis), c, LinearFunction(1.0, 0.0))
+                for (kind, axis), c in zip(spec, coord_names, strict=True)
+            )
+        coords = []
+        for c in coord_elems:
+            cname = c.get("name", "")
+            used = [a.kind for a in axes if a.coordinate == cname]
+            motion = _text(c, "motion_type") if not self.v4 else ""
+            if motion not in ("rotational", "translational", "coupled"):
+                motion = "translational" if used and used[0] == "translation" else "rotational"
+            rng = self.floats(c, "range", 2, (-np.inf, np.inf))
+            coords.append(
+                Coordinate(
+                    cname,
+                    name,
+                    motion,
+                    self.number(c, "default_value", 0.0),
+                    (float(rng[0]), float(rng[1])),
+                    (_text(c, "locked") or "false").lower() == "true",
+                    (_text(c, "clamped") or "false").lower() == "true",
+                )
+            )
+        self.joint_coordinates[name] = tuple(coords)
+        return Joint(name, jtype, parent, child, x_parent, x_child, axes, tuple(coord_names))
+
+    def spatial_transform(self, j: ET.Element, jname: str, coords: set[str]):
+        st = j.find("SpatialTransform")
+        if st is None:
+            raise self.err(j, "CustomJoint without <SpatialTransform>")
+        axes = []
+        for ta in st.findall("TransformAxis"):
+            tname = ta.get("name", "")
+            kind = "rotation" if tname.startswith("rotation") else "translation"
+            if not (tname.startswith("rotation") or tname.startswith("translation")):
+                raise self.err(ta, "TransformAxis name must be rotation1..3 or translation1..3")
+            names = (_text(ta, "coordinates") or "").split()
+            if len(names) > 1:
+                raise self.err(ta, "functions of more than one coordinate are not supported")
+            unknown = [n for n in names if n not in coords]
+            if unknown:
+                raise self.err(ta, f"names coordinate {unknown[0]!r}, not one of joint {jname!r}'s")
+            axis = self.floats(ta, "axis", 3)
+            norm = np.linalg.norm(axis)
+            if norm == 0:
+                raise self.err(ta, "zero axis")
+            fn = self.function(ta, f"joint {jname} {tname}")
+            coord = names[0] if names else None
+            if coord is None and not isinstance(fn, Constant):
+                fn = Constant(float(fn.value(0.0)))
+            axes.append(TransformAxis(kind, frozen_array(axis / norm), coord, fn))
+        kinds = [a.kind for a in axes]
+        if kinds != sorted(kinds):  # "rotation" < "translation"
+            raise self.err(st, "rotation axes must come before translation axes")
+        return tuple(axes)
+
+    # ---- muscles -----------------------------------------------------------------
+    def read_muscles(self, coords: set[str], bodies: set[str]) -> tuple[Muscle, ...]:
+        muscles = []
+        for f in _objects(self.m, "ForceSet"):
+            name = f.get("name", "")
+            if f.tag in _PASSIVE_FORCES:
+                self.unsupported(f, "ForceSet", "passive force elements change inverse dynamics")
+                continue
+            if f.tag not in MUSCLE_TYPES and not f.tag.endswith("Muscle"):
+                continue  # actuators (reserves, point actuators) add nothing at zero control
+            params = {}
+            for p in _MUSCLE_PARAMETERS:
+                v = self.number(f, p, _MUSCLE_DEFAULTS.get(p))
+                if v is None:
+                    raise self.err(f, f"missing <{p}>")
+                params[p] = v
+            for p in ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length"):
+                if not params[p] > 0:
+                    raise self.err(f, f"<{p}> must be positive, is {params[p]}")
+            props = {}
+            for child in f:
+                if len(child) == 0 and child.tag not in _MUSCLE_PARAMETERS:
+                    try:
+                        props[child.tag] = float(child.text)
+                    except (TypeError, ValueError):
+                        pass
+            muscles.append(
+                Muscle(
+                    name,
+                    f.tag,
+                    **params,
+                    activation_time_constant=props.pop("activation_time_constant", None),
+                    deactivation_time_constant=props.pop("deactivation_time_constant", None),
+                    path=self.path_points(f, name, coords, bodies),
+                    properties=props,
+                )
+            )
+        return tuple(muscles)
+
+    def path_points(self, f: ET.Element, muscle: str, coords: set[str], bodies: set[str]):
+        gp = f.find("GeometryPath")
+        if gp is None:
+            raise self.err(f, "muscle without <GeometryPath>")
+        wraps = gp.find("PathWrapSet/objects")
+        for w in wraps if wraps is not None else ():
+            self.unsupported(w, f"muscle {muscle}", "wrapping surfaces are not modeled")
+        points = []
+        owner = f"/forceset/{muscle}/{gp.get('name', 'geometrypath')}"
+        for p in gp.findall("PathPointSet/objects/*"):
+            pname = p.get("name", "")
+            if self.v4:
+                body, x = self.frame(f"{owner}/{pname}", _text(p, "socket_parent_frame"), p)
+            else:
+                body, x = _text(p, "body"), Transform()
+                if body not in bodies:
+                    raise self.err(p, f"body {body!r} not in the model")
+            loc = self.floats(p, "location", 3, (0, 0, 0))
+            loc = frozen_array(x.rotation @ loc + x.translation)
+            if p.tag == "PathPoint":
+                points.append(PathPoint(pname, body, loc))
+            elif p.tag == "ConditionalPathPoint":
+                c = _socket_name(_text(p, "socket_coordinate" if self.v4 else "coordinate"))
+                if c not in coords:
+                    raise self.err(p, f"coordinate {c!r} not in the model")
+                rng = self.floats(p, "range", 2)
+                points.append(
+                    ConditionalPathPoint(pname, body, loc, c, (float(rng[0]), float(rng[1])))
+                )
+            elif p.tag == "MovingPathPoint":
+                fns, cs = [], []
+                for ax in "xyz":
+                    loc_elem = p.find(f"{ax}_location")
+                    tag = f"socket_{ax}_coordinate" if self.v4 else f"{ax}_coordinate"
+                    c = _socket_name(_text(p, tag)) or None
+                    if loc_elem is None:
+                        fns.append(Constant(float(loc["xyz".index(ax)])))
+                        cs.append(None)
+                        continue
+                    if c is not None and c not in coords:
+                        raise self.err(p, f"coordinate {c!r} not in the model")
+                    fn = self.function_in(loc_elem, f"muscle {muscle} point {pname}")
+                    fns.append(fn)
+                    cs.append(c)
+                if x.translation.any() or not np.allclose(x.rotation, np.eye(3)):
+                    raise self.err(p, "moving path points must be defined in a body frame")
+                points.append(
+                    MovingPathPoint(pname, body, loc, functions=tuple(fns), coordinates=tuple(cs))
+                )
+            else:
+                raise self.err(
+                    p,
+                    "unsupported path point type; supported: PathPoint, "
+                    "ConditionalPathPoint, MovingPathPoint",
+                )
+        if len(points) < 2:
+            raise self.err(f, f"muscle path has {len(points)} points, needs at least 2")
+        return tuple(points)
+
+    def function_in(self, container: ET.Element, owner: str) -> Function:
+        """The single function element inside ``container`` (e.g. <x_location>)."""
+        if len(container) != 1:
+            raise self.err(container, f"expected one function element in {owner}")
+        return parse_function(container[0], self.path, owner)
+
+    # ---- markers and constraints --------------------------------------------------
+    def read_markers(self) -> tuple[Marker, ...]:
+        out = []
+        for mk in _objects(self.m, "MarkerSet"):
+            name = mk.get("name", "")
+            if self.v4:
+                body, x = self.frame(f"/markerset/{name}", _text(mk, "socket_parent_frame"), mk)
+            else:
+                body, x = _text(mk, "body"), Transform()
+            loc = self.floats(mk, "location", 3, (0, 0, 0))
+            out.append(Marker(name, body, frozen_array(x.rotation @ loc + x.translation)))
+        return tuple(out)
+
+    def check_constraints(self) -> None:
+        for c in _objects(self.m, "ConstraintSet"):
+            enforced = (_text(c, "isEnforced") or "true").lower() == "true"
+            disabled = (_text(c, "isDisabled") or "false").lower() == "true"
+            if not enforced or disabled:
+                continue
+            self.unsupported(c, "ConstraintSet", "kinematic constraints are not modeled")
+
+
+def _objects(model: ET.Element, set_tag: str):
+    objs = model.find(f"{set_tag}/objects")
+    return list(objs) if objs is not None else []
+
+
+def _text(elem: ET.Element, tag: str) -> str:
+    child = elem.find(tag)
+    return (child.text or "").strip() if child is not None else ""
+
+
+def _describe(elem: ET.Element | None) -> str:
+    if elem is None:
+        return ""
+    name = elem.get("name")
+    return f"<{elem.tag} name={name!r}>" if name else f"<{elem.tag}>"
+
+
+def _resolve(owner_path: str, socket: str) -> str:
+    """OpenSim component path of a socket's target: absolute, or relative to
+    the component that owns the socket."""
+    if socket.startswith("/"):
+        return posixpath.normpath(socket)
+    return posixpath.normpath(posixpath.join(owner_path, socket))
+
+
+def _socket_name(socket: str) -> str:
+    """The last element of a component path (``/jointset/knee_r/knee_angle_r``)."""
+    return socket.rstrip("/").rsplit("/", 1)[-1] if socket else ""
