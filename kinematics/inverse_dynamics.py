@@ -14,10 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from mrsolve.models.exceptions import DataFileError
 
+from .external_loads import ExternalLoads, evaluate_loads
+from .muscle_paths import body_kinematics
 from .skeleton import Skeleton
 
-__all__ = ["AppliedLoad", "inverse_dynamics"]
+__all__ = ["AppliedLoad", "applied_loads", "inverse_dynamics"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,3 +72,54 @@ def inverse_dynamics(
         tau_pin = pin.rnea(pm, data, conf.q[t], conf.v[t], conf.a[t], fext)
         tau[t] = conf.coupling[t].T @ tau_pin
     return tau
+
+
+def applied_loads(
+    skel: Skeleton,
+    loads: ExternalLoads,
+    times: np.ndarray,
+    q: np.ndarray,
+) -> tuple[AppliedLoad, ...]:
+    """The enabled forces of an ExternalLoads file at `times` [s], in ground.
+
+    Forces, torques and points expressed in a body frame are rotated (and
+    moved) into ground with the body poses at `q` (n, n_coord); a force with
+    no point identifier acts at the origin of its body.
+
+    Raises:
+        DataFileError: A force names a body the model lacks.
+    """
+    model = skel.model
+    names = model.body_names
+    for f in loads.forces:
+        for body in (f.applied_to_body_name, f.force_expressed_in_body, f.point_expressed_in_body):
+            b = body.rstrip("/").rsplit("/", 1)[-1]
+            if f.enabled and b and b not in names:
+                raise DataFileError(
+                    loads.path,
+                    f"ExternalForce {f.name!r} names body {b!r}, which model {model.name!r} "
+                    f"lacks (its bodies: {', '.join(names)})",
+                )
+    sampled = evaluate_loads(loads, times)
+    fk = None
+    out = []
+    for f in loads.forces:
+        if not f.enabled:
+            continue
+        force, point, torque = sampled[f.name]
+        fin = f.force_expressed_in_body.rstrip("/").rsplit("/", 1)[-1] or "ground"
+        pin_ = f.point_expressed_in_body.rstrip("/").rsplit("/", 1)[-1] or "ground"
+        body = f.applied_to_body_name
+        if not f.specifies_point:
+            pin_ = body
+        if fk is None and (fin != "ground" or pin_ != "ground"):
+            fk = body_kinematics(skel, q, jacobians=False)
+        if fin != "ground":
+            r = fk.rotations[:, names.index(fin)]
+            force = np.einsum("nij,nj->ni", r, force)
+            torque = np.einsum("nij,nj->ni", r, torque)
+        if pin_ != "ground":
+            k = names.index(pin_)
+            point = np.einsum("nij,nj->ni", fk.rotations[:, k], point) + fk.origins[:, k]
+        out.append(AppliedLoad(body, force, point, torque))
+    return tuple(out)

@@ -1,0 +1,205 @@
+"""From files to results: the kinematics layer's file-level operations, as
+used by the ``mrsolve geometry``, ``id`` and ``fk`` commands and by the
+optimal control problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.model import Model
+from mrsolve.models.osim import read_osim
+
+from .external_loads import read_external_loads
+from .filtering import prepare_coordinates
+from .inverse_dynamics import applied_loads, inverse_dynamics
+from .motion import check_motion, coordinate_values
+from .muscle_paths import PathGeometry, body_kinematics, path_geometry
+from .skeleton import Skeleton
+from .storage import Table, read_table, write_sto
+
+__all__ = [
+    "Motion",
+    "load_motion",
+    "geometry_tables",
+    "inverse_dynamics_table",
+    "body_tables",
+    "geometry_files",
+    "write_tables",
+    "generalized_force_label",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A model and a motion of it.
+
+    Attributes:
+        model: The model description.
+        skeleton: Its Pinocchio skeleton.
+        table: The motion file as read (degrees or radians as its header says).
+        q: (n, n_coord) coordinates at ``table.times`` [rad or m], with locks
+            and clamps applied as OpenSim does.
+    """
+
+    model: Model
+    skeleton: Skeleton
+    table: Table
+    q: np.ndarray
+
+    def window(self, t0: float | None, t1: float | None) -> np.ndarray:
+        """Indices of the frames within [t0, t1] [s]; checks the range."""
+        times = self.table.times
+        lo = times[0] if t0 is None else t0
+        hi = times[-1] if t1 is None else t1
+        tol = 1e-6
+        if hi < lo:
+            raise DataFileError(self.table.source, f"--t1 {hi} s is before --t0 {lo} s")
+        if lo < times[0] - tol or hi > times[-1] + tol:
+            raise DataFileError(
+                self.table.source,
+                f"time range {lo} s to {hi} s lies outside the motion, which covers "
+                f"{times[0]} s to {times[-1]} s",
+            )
+        return np.flatnonzero((times >= lo - tol) & (times <= hi + tol))
+
+    def rotational_labels(self) -> set[str]:
+        return {c.name for c in self.model.coordinates if c.motion_type == "rotational"}
+
+
+def load_motion(
+    model_path: str | Path, motion_path: str | Path, *, ignore_unsupported: bool = False
+) -> Motion:
+    """Read a model and a motion (`.mot`/`.sto`) and check they fit."""
+    model = read_osim(model_path, ignore_unsupported=ignore_unsupported)
+    table = read_table(motion_path)
+    check_motion(model, table)
+    return Motion(model, Skeleton.from_model(model), table, coordinate_values(model, table))
+
+
+def _coordinate_splines(motion: Motion, cutoff_hz: float | None):
+    """Splines of the model coordinates (all of them, model order) after
+    OpenSim's ID preparation (pad, low-pass at `cutoff_hz`, natural quintic
+    spline); locked coordinates held at their defaults."""
+    model, table = motion.model, motion.table
+    splines = prepare_coordinates(
+        table.times,
+        table.data,
+        cutoff_hz,
+        labels=table.labels,
+        rotational_labels=motion.rotational_labels(),
+        in_degrees=table.in_degrees,
+    )
+    cols = {lab: k for k, lab in enumerate(table.labels)}
+
+    def evaluate(times: np.ndarray, order: int) -> np.ndarray:
+        values = splines.evaluate(times, order)
+        out = np.zeros((times.size, len(model.coordinates)))
+        for k, c in enumerate(model.coordinates):
+            if c.locked or c.name not in cols:
+                out[:, k] = c.default_value if order == 0 else 0.0
+            else:
+                out[:, k] = values[:, cols[c.name]]
+        return out
+
+    return splines, evaluate
+
+
+def geometry_tables(
+    motion: Motion,
+    t0: float | None = None,
+    t1: float | None = None,
+    cutoff_hz: float | None = None,
+) -> tuple[PathGeometry, np.ndarray]:
+    """Muscle path geometry at the motion's frames within [t0, t1].
+
+    Lengths and moment arms use the coordinates as the file gives them (as
+    OpenSim's references do); velocities use the time derivative of the
+    coordinates' natural quintic spline (low-passed first at `cutoff_hz` [Hz]
+    if given). Returns the geometry and the frame times [s].
+    """
+    idx = motion.window(t0, t1)
+    times = motion.table.times[idx]
+    _, evaluate = _coordinate_splines(motion, cutoff_hz)
+    q = motion.q[idx]
+    geo = path_geometry(motion.skeleton, q, evaluate(times, 1))
+    return geo, times
+
+
+def generalized_force_label(model: Model, coordinate: str) -> str:
+    """OpenSim's ID column name: ``<coordinate>_moment`` or ``_force``."""
+    c = model.coordinate(coordinate)
+    return f"{c.name}_{'force' if c.motion_type == 'translational' else 'moment'}"
+
+
+def inverse_dynamics_table(
+    motion: Motion,
+    loads_path: str | Path | None,
+    t0: float | None = None,
+    t1: float | None = None,
+    cutoff_hz: float | None = 6.0,
+) -> Table:
+    """Generalized forces over [t0, t1] [s] as OpenSim's InverseDynamicsTool
+    computes them: coordinates low-passed at `cutoff_hz` [Hz] (None or < 0: no
+    filter), velocities and accelerations from their quintic splines, the
+    external loads of `loads_path` applied. Rows at OpenSim's frame times."""
+    motion.window(t0, t1)
+    splines, evaluate = _coordinate_splines(motion, cutoff_hz)
+    times = splines.frame_times(
+        motion.table.times[0] if t0 is None else t0, motion.table.times[-1] if t1 is None else t1
+    )
+    q, qd, qdd = evaluate(times, 0), evaluate(times, 1), evaluate(times, 2)
+    loads = ()
+    if loads_path is not None:
+        loads = applied_loads(motion.skeleton, read_external_loads(loads_path), times, q)
+    tau = inverse_dynamics(motion.skeleton, q, qd, qdd, loads)
+    labels = tuple(generalized_force_label(motion.model, c) for c in motion.model.coordinate_names)
+    return Table(times, labels, tau, name="Inverse Dynamics Generalized Forces")
+
+
+def body_tables(motion: Motion, t0=None, t1=None) -> tuple[Table, Table]:
+    """Body origins [m] and rotation matrices (row-major) in ground, as tables
+    with OpenSim's reference column names (``<body>_x``, ``<body>_R00``)."""
+    idx = motion.window(t0, t1)
+    times = motion.table.times[idx]
+    fk = body_kinematics(motion.skeleton, motion.q[idx], jacobians=False)
+    bodies = motion.model.body_names[1:]
+    origins = fk.origins[:, 1:].reshape(times.size, -1)
+    rotations = fk.rotations[:, 1:].reshape(times.size, -1)
+    olab = tuple(f"{b}_{ax}" for b in bodies for ax in "xyz")
+    rlab = tuple(f"{b}_R{i}{j}" for b in bodies for i in range(3) for j in range(3))
+    return Table(times, olab, origins, name="body_origins"), Table(
+        times, rlab, rotations, name="body_rotations"
+    )
+
+
+def geometry_files(motion: Motion, geo: PathGeometry, times: np.ndarray) -> dict[str, Table]:
+    """The geometry command's files, by name: l_MT, v_MT and one moment-arm
+    file per coordinate that some muscle spans (all-zero files are left out,
+    as in OpenSim's references)."""
+    names = motion.model.muscle_names
+    out = {
+        "muscle_tendon_length.sto": Table(times, names, geo.length, name="muscle_tendon_length"),
+        "muscle_tendon_velocity.sto": Table(
+            times, names, geo.velocity, name="muscle_tendon_velocity"
+        ),
+    }
+    for k, c in enumerate(motion.model.coordinate_names):
+        arm = geo.moment_arm[:, :, k]
+        if np.any(np.abs(arm) > 1e-9):
+            out[f"moment_arm_{c}.sto"] = Table(times, names, arm, name=f"moment_arm_{c}")
+    return out
+
+
+def write_tables(out_dir: str | Path, tables: dict[str, Table]) -> list[Path]:
+    """Write every table (all computed before, so a failure leaves no partial
+    set of results); each file is written atomically."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DataFileError(str(out), f"cannot create output folder ({e.strerror})") from e
+    return [write_sto(out / name, t) for name, t in tables.items()]

@@ -1,0 +1,221 @@
+"""Convert an `.osim` model into a folder a robotics toolchain reads:
+
+- ``<name>.urdf``: links (the bodies, with mass, inertia and meshes) and
+  one-degree-of-freedom joints (see :mod:`mrsolve.models.chain`);
+- ``<name>.muscles.json``: the coordinates, the coupling of every URDF joint
+  to the coordinate that drives it (e.g. the tibia translations as splines of
+  the knee angle), the muscles with their parameters and path points
+  (fixed, conditional and moving), and the markers;
+- ``meshes/*.stl``: the bone meshes converted from VTP, referenced from the
+  URDF visuals with their scale factors.
+
+Every file is written to a temporary name first and renamed, so an
+interrupted conversion leaves no half-written file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .chain import urdf_joints
+from .exceptions import ModelFileError
+from .meshes import convert_mesh
+from .model import ConditionalPathPoint, Model, MovingPathPoint
+from .osim import read_osim
+from .paths import cache_dir
+from .urdf import urdf_xml
+
+__all__ = ["Conversion", "convert", "cached_conversion", "geometry_search_path", "muscle_document"]
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Conversion:
+    """What :func:`convert` wrote.
+
+    Attributes:
+        urdf: The URDF file.
+        muscles: The muscle file (JSON).
+        meshes: Converted mesh files.
+        missing_meshes: Mesh file names of the model that were not found.
+    """
+
+    urdf: Path
+    muscles: Path
+    meshes: tuple[Path, ...]
+    missing_meshes: tuple[str, ...]
+
+
+def geometry_search_path(model_path: Path, extra: tuple[Path, ...] = ()) -> tuple[Path, ...]:
+    """Folders searched for mesh files, in order: `extra`, ``$MRSOLVE_GEOMETRY``
+    (``os.pathsep``-separated), then as OpenSim does, the model's folder and
+    its ``Geometry``/``geometry`` subfolders and those of its parent folder."""
+    env = tuple(Path(p) for p in os.environ.get("MRSOLVE_GEOMETRY", "").split(os.pathsep) if p)
+    here = model_path.resolve().parent
+    local = (here, here / "Geometry", here / "geometry", here.parent / "Geometry")
+    return (*extra, *env, *local, here.parent / "geometry")
+
+
+def _find_mesh(name: str, search: tuple[Path, ...]) -> Path | None:
+    for folder in search:
+        p = folder / name
+        if p.is_file():
+            return p
+    return None
+
+
+def _vec(a) -> list[float]:
+    return [float(v) for v in np.ravel(a)]
+
+
+def muscle_document(model: Model) -> dict:
+    """The muscle file's content (JSON-serialisable)."""
+    coords = [
+        {
+            "name": c.name,
+            "joint": c.joint,
+            "motion_type": c.motion_type,
+            "default_value": c.default_value,
+            "range": list(c.range),
+            "locked": c.locked,
+            "clamped": c.clamped,
+        }
+        for c in model.coordinates
+    ]
+    couplings = [
+        {
+            "urdf_joint": j.name,
+            "type": j.type,
+            "model_joint": j.model_joint,
+            "coordinate": j.coordinate,
+            "function": j.function.to_dict(),
+        }
+        for j in urdf_joints(model)
+        if j.type != "fixed"
+    ]
+    muscles = []
+    for m in model.muscles:
+        points = []
+        for p in m.path:
+            d = {"name": p.name, "body": p.body, "location": _vec(p.location)}
+            if isinstance(p, ConditionalPathPoint):
+                d.update(type="conditional", coordinate=p.coordinate, range=list(p.range))
+            elif isinstance(p, MovingPathPoint):
+                d.update(
+                    type="moving",
+                    coordinates=list(p.coordinates),
+                    functions=[f.to_dict() for f in p.functions],
+                )
+            else:
+                d["type"] = "fixed"
+            points.append(d)
+        muscles.append(
+            {
+                "name": m.name,
+                "type": m.type,
+                "max_isometric_force": m.max_isometric_force,
+                "optimal_fiber_length": m.optimal_fiber_length,
+                "tendon_slack_length": m.tendon_slack_length,
+                "pennation_angle_at_optimal": m.pennation_angle_at_optimal,
+                "max_contraction_velocity": m.max_contraction_velocity,
+                "activation_time_constant": m.activation_time_constant,
+                "deactivation_time_constant": m.deactivation_time_constant,
+                "properties": m.properties,
+                "path": points,
+            }
+        )
+    return {
+        "format_version": FORMAT_VERSION,
+        "model": model.name,
+        "source": model.source,
+        "units": "SI: m, kg, N, s; angles in rad",
+        "gravity": _vec(model.gravity),
+        "coordinates": coords,
+        "couplings": couplings,
+        "muscles": muscles,
+        "markers": [
+            {"name": mk.name, "body": mk.body, "location": _vec(mk.location)}
+            for mk in model.markers
+        ],
+        "ignored": list(model.ignored),
+    }
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def convert(
+    model: Model | str | Path,
+    out_dir: str | Path,
+    *,
+    geometry_dirs: tuple[Path, ...] = (),
+    ignore_unsupported: bool = False,
+) -> Conversion:
+    """Convert a model (or `.osim` file) into `out_dir` (created if needed).
+
+    A mesh file that cannot be found is a warning, not an error: its visual is
+    left out of the URDF.
+    """
+    if not isinstance(model, Model):
+        model = read_osim(model, ignore_unsupported=ignore_unsupported)
+    out = Path(out_dir)
+    try:
+        (out / "meshes").mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ModelFileError(str(out), "", f"cannot create output folder ({e.strerror})") from e
+    search = geometry_search_path(Path(model.source), tuple(Path(p) for p in geometry_dirs))
+    names = sorted({g.file for b in model.bodies for g in b.meshes})
+    mapping, written, missing = {}, [], []
+    for name in names:
+        src = _find_mesh(name, search)
+        if src is None:
+            missing.append(name)
+            continue
+        dst = convert_mesh(src, out / "meshes")
+        mapping[name] = f"meshes/{dst.name}"
+        written.append(dst)
+    if missing:
+        warnings.warn(
+            f"{model.source}: {len(missing)} mesh file(s) not found ({', '.join(missing[:6])}"
+            f"{' ...' if len(missing) > 6 else ''}); searched {', '.join(map(str, search))}",
+            stacklevel=2,
+        )
+    urdf_path = out / f"{model.name}.urdf"
+    muscles_path = out / f"{model.name}.muscles.json"
+    _write_atomic(urdf_path, urdf_xml(model, mapping))
+    _write_atomic(muscles_path, json.dumps(muscle_document(model), indent=1))
+    return Conversion(urdf_path, muscles_path, tuple(written), tuple(missing))
+
+
+def cached_conversion(osim_path: str | Path, *, ignore_unsupported: bool = False) -> Conversion:
+    """Convert on demand into the cache (:func:`mrsolve.models.paths.cache_dir`),
+    keyed by the file's absolute path and content; reuse an earlier conversion."""
+    p = Path(osim_path).resolve()
+    if not p.is_file():
+        raise ModelFileError(str(p), "", "file not found")
+    key = hashlib.sha1(str(p).encode() + p.read_bytes() + bytes([FORMAT_VERSION])).hexdigest()
+    out = cache_dir() / "models" / f"{p.stem}-{key[:12]}"
+    model = read_osim(p, ignore_unsupported=ignore_unsupported)
+    urdf, muscles = out / f"{model.name}.urdf", out / f"{model.name}.muscles.json"
+    if urdf.is_file() and muscles.is_file():
+        return Conversion(urdf, muscles, tuple(sorted((out / "meshes").glob("*.stl"))), ())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return convert(model, out)
