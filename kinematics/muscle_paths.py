@@ -8,7 +8,9 @@ from Pinocchio frame Jacobians of the bodies,
 to the model coordinates, plus, for a moving path point, the derivative of
 its location functions. The moment arm is OpenSim's ``r = -dl_MT/dq``, and
 ``v_MT = dl_MT/dq . qdot``. A conditional path point takes part while its
-coordinate lies within its range (bounds included), as in OpenSim.
+coordinate lies within its range widened by :data:`CONDITIONAL_TOLERANCE`
+at both ends (bounds included), as OpenSim's
+``ConditionalPathPoint::isActive`` decides.
 """
 
 from __future__ import annotations
@@ -21,7 +23,17 @@ from mrsolve.models.model import ConditionalPathPoint, MovingPathPoint
 
 from .skeleton import Skeleton
 
-__all__ = ["PathGeometry", "FrameKinematics", "body_kinematics", "path_geometry"]
+__all__ = [
+    "CONDITIONAL_TOLERANCE",
+    "PathGeometry",
+    "FrameKinematics",
+    "body_kinematics",
+    "path_geometry",
+]
+
+# OpenSim 4 counts a conditional path point as active while
+# range[0] - 1e-5 <= q <= range[1] + 1e-5 [rad or m].
+CONDITIONAL_TOLERANCE = 1e-5
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +93,9 @@ def body_kinematics(skel: Skeleton, q: np.ndarray, jacobians: bool = True) -> Fr
             rot[t, b] = m.rotation
             org[t, b] = m.translation
             if jacobians:
-                jac[t, b] = pin.getFrameJacobian(pm, data, fid, world) @ conf.coupling[t]
+                # (6, nv): Pinocchio hands back a (6,) vector when nv == 1.
+                j6 = np.reshape(pin.getFrameJacobian(pm, data, fid, world), (6, pm.nv))
+                jac[t, b] = j6 @ conf.coupling[t]
     return FrameKinematics(rot, org, jac)
 
 
@@ -155,7 +169,7 @@ def path_geometry(
                 dlocal[idx, ax, ci[ax]] = p.functions[ax].derivative(x, 1)
         active = np.ones(npts, dtype=bool)
         for idx, c, lo, hi in table.conditional:
-            active[idx] = lo <= q[t, c] <= hi
+            active[idx] = lo - CONDITIONAL_TOLERANCE <= q[t, c] <= hi + CONDITIONAL_TOLERANCE
         r = fk.rotations[t, table.body]  # (P, 3, 3)
         o = fk.origins[t, table.body]  # (P, 3)
         x = np.einsum("pij,pj->pi", r, local) + o

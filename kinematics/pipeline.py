@@ -29,6 +29,7 @@ __all__ = [
     "body_tables",
     "geometry_files",
     "write_tables",
+    "coordinate_splines",
     "generalized_force_label",
 ]
 
@@ -80,7 +81,7 @@ def load_motion(
     return Motion(model, Skeleton.from_model(model), table, coordinate_values(model, table))
 
 
-def _coordinate_splines(motion: Motion, cutoff_hz: float | None):
+def coordinate_splines(motion: Motion, cutoff_hz: float | None):
     """Splines of the model coordinates (all of them, model order) after
     OpenSim's ID preparation (pad, low-pass at `cutoff_hz`, natural quintic
     spline); locked coordinates held at their defaults."""
@@ -123,7 +124,7 @@ def geometry_tables(
     """
     idx = motion.window(t0, t1)
     times = motion.table.times[idx]
-    _, evaluate = _coordinate_splines(motion, cutoff_hz)
+    _, evaluate = coordinate_splines(motion, cutoff_hz)
     q = motion.q[idx]
     geo = path_geometry(motion.skeleton, q, evaluate(times, 1))
     return geo, times
@@ -147,7 +148,7 @@ def inverse_dynamics_table(
     filter), velocities and accelerations from their quintic splines, the
     external loads of `loads_path` applied. Rows at OpenSim's frame times."""
     motion.window(t0, t1)
-    splines, evaluate = _coordinate_splines(motion, cutoff_hz)
+    splines, evaluate = coordinate_splines(motion, cutoff_hz)
     times = splines.frame_times(
         motion.table.times[0] if t0 is None else t0, motion.table.times[-1] if t1 is None else t1
     )

@@ -69,7 +69,8 @@ class Skeleton:
         if pm.nq != pm.nv or pm.nq != len(moving):
             raise RuntimeError("converted URDF must have one-dof joints only")
         coord_index = np.array([names.index(j.coordinate) for j in moving], dtype=int)
-        frames = {b.name: pm.getFrameId(b.name) for b in model.bodies}
+        # Links only: a URDF joint may share its name with a link.
+        frames = {b.name: pm.getFrameId(b.name, pin.FrameType.BODY) for b in model.bodies}
         return Skeleton(model, pm, tuple(moving), q_index, coord_index, frames)
 
     @property

@@ -27,7 +27,7 @@ import numpy as np
 
 from .chain import urdf_joints
 from .exceptions import ModelFileError
-from .meshes import convert_mesh
+from .meshes import read_vtp, write_stl
 from .model import ConditionalPathPoint, Model, MovingPathPoint
 from .osim import read_osim
 from .paths import cache_dir
@@ -71,6 +71,14 @@ def _find_mesh(name: str, search: tuple[Path, ...]) -> Path | None:
         if p.is_file():
             return p
     return None
+
+
+def _up_to_date(dst: Path, src: Path) -> bool:
+    """Whether `dst` exists and is newer than `src` (as :func:`~mrsolve.models.meshes.convert_mesh` checks)."""
+    try:
+        return dst.stat().st_mtime_ns > src.stat().st_mtime_ns
+    except OSError:
+        return False
 
 
 def _vec(a) -> list[float]:
@@ -171,26 +179,36 @@ def convert(
     """Convert a model (or `.osim` file) into `out_dir` (created if needed).
 
     A mesh file that cannot be found is a warning, not an error: its visual is
-    left out of the URDF.
+    left out of the URDF. A malformed mesh raises :class:`ModelFileError`
+    before anything is written.
     """
     if not isinstance(model, Model):
         model = read_osim(model, ignore_unsupported=ignore_unsupported)
     out = Path(out_dir)
-    try:
-        (out / "meshes").mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ModelFileError(str(out), "", f"cannot create output folder ({e.strerror})") from e
     search = geometry_search_path(Path(model.source), tuple(Path(p) for p in geometry_dirs))
     names = sorted({g.file for b in model.bodies for g in b.meshes})
-    mapping, written, missing = {}, [], []
+    # Read every mesh before writing anything, so that a malformed one leaves
+    # no partial conversion behind; meshes converted before and newer than
+    # their source are kept as they are.
+    mapping, pending, missing = {}, [], []
     for name in names:
         src = _find_mesh(name, search)
         if src is None:
             missing.append(name)
             continue
-        dst = convert_mesh(src, out / "meshes")
+        dst = out / "meshes" / f"{src.stem}.stl"
+        mesh = None if _up_to_date(dst, src) else read_vtp(src)
         mapping[name] = f"meshes/{dst.name}"
-        written.append(dst)
+        pending.append((dst, mesh))
+    urdf_text = urdf_xml(model, mapping)
+    muscles_text = json.dumps(muscle_document(model), indent=1)
+    try:
+        (out / "meshes").mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ModelFileError(str(out), "", f"cannot create output folder ({e.strerror})") from e
+    written = []
+    for dst, mesh in pending:
+        written.append(dst if mesh is None else write_stl(mesh, dst))
     if missing:
         warnings.warn(
             f"{model.source}: {len(missing)} mesh file(s) not found ({', '.join(missing[:6])}"
@@ -199,8 +217,8 @@ def convert(
         )
     urdf_path = out / f"{model.name}.urdf"
     muscles_path = out / f"{model.name}.muscles.json"
-    _write_atomic(urdf_path, urdf_xml(model, mapping))
-    _write_atomic(muscles_path, json.dumps(muscle_document(model), indent=1))
+    _write_atomic(urdf_path, urdf_text)
+    _write_atomic(muscles_path, muscles_text)
     return Conversion(urdf_path, muscles_path, tuple(written), tuple(missing))
 
 

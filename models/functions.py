@@ -18,8 +18,8 @@ units (rad or m for a TransformAxis, m for a path point location); the k-th
 derivative has units value/x^k.
 
 Everything reproduces OpenSim 4.6 (values and derivatives agree to about
-1e-15 relative), including how each type behaves outside its x range and
-OpenSim's small tolerances:
+1e-15 relative; GCVSpline see below), including how each type behaves outside
+its x range and OpenSim's small tolerances:
 
 * ``SimmSpline`` is the cubic interpolating spline of SIMM (Forsythe, Malcolm
   and Moler, *Computer Methods for Mathematical Computations*, 1977): not
@@ -39,7 +39,12 @@ OpenSim's small tolerances:
   (error_variance other than 0) is not supported. OpenSim ignores the
   ``weights`` and ``coefficients`` properties, and so does this module.
   Fitting solves a dense system of 2*half_order*(n-1) equations, which is
-  fine for the few hundred points such functions have.
+  fine for the few hundred points such functions have. On evenly spread
+  knots it agrees with OpenSim to about 1e-13 relative. On strongly clustered
+  knots the fit is ill-conditioned and OpenSim's own fit loses digits: on the
+  knee spline knots (spacings from 1.7e-4 to 1.9) its cubic's f'' is off by
+  2e-7 relative from the exact (rational arithmetic) solution, this module's
+  by 1e-11.
 """
 
 from __future__ import annotations
@@ -139,13 +144,13 @@ class Function:
 
     type_name: ClassVar[str]
 
-    def value(self, x: ArrayLike) -> Any:
+    def value(self, x: ArrayLike) -> float | FloatArray:
         """f(x); a float for a scalar x, else an array shaped like x."""
         xa = np.asarray(x, dtype=float)
         out = self._eval(xa, 0)
         return float(out) if xa.ndim == 0 else out
 
-    def derivative(self, x: ArrayLike, order: int = 1) -> Any:
+    def derivative(self, x: ArrayLike, order: int = 1) -> float | FloatArray:
         """d^order f / dx^order at x (order 1 or 2); a float for a scalar x,
         else an array shaped like x."""
         if order not in (1, 2):
@@ -466,22 +471,22 @@ class GCVSpline(Function):
         m = self.half_order
         if isinstance(m, bool) or not isinstance(m, int | np.integer) or not 1 <= m <= 4:
             raise ValueError(f"half_order must be 1, 2, 3 or 4, not {m!r}")
-        object.__setattr__(self, "half_order", int(m))
+        m = int(m)
+        object.__setattr__(self, "half_order", m)
         xs, ys = _knots(self.x, self.y, 2 * m)
         object.__setattr__(self, "x", xs)
         object.__setattr__(self, "y", ys)
         xa = np.array(xs)
         h = np.diff(xa)
-        pieces = self._pieces(xa, np.array(ys), int(m))
+        pieces = self._pieces(xa, np.array(ys), m)
         # Segments 0 and n extend the spline outside the range: the end
         # point's Taylor polynomial of degree m-1, in the units of the
         # neighbouring piece.
         left = np.zeros(2 * m)
         left[:m] = pieces[0, :m]
         right = np.zeros(2 * m)
-        k = np.arange(2 * m)
         for r in range(m):
-            right[r] = np.sum(pieces[-1, r:] * [math.comb(j, r) for j in k[r:]])
+            right[r] = sum(pieces[-1, j] * math.comb(j, r) for j in range(r, 2 * m))
         object.__setattr__(self, "_xs", xa)
         object.__setattr__(self, "_origin", np.concatenate([xa[:1], xa[:-1], xa[-1:]]))
         object.__setattr__(self, "_scale", np.concatenate([h[:1], h, h[-1:]]))
@@ -498,7 +503,6 @@ class GCVSpline(Function):
         f = sum_k a[i, k] u^k with u = (x - x_i) / (x_i+1 - x_i)."""
         n, p = x.size, 2 * m
         h = np.diff(x)
-        k = np.arange(p)
 
         def deriv_row(r: int, u: float) -> FloatArray:
             """d^r/du^r of the monomials u^k at u."""
@@ -517,8 +521,8 @@ class GCVSpline(Function):
             rhs.append(value)
 
         for i in range(n - 1):
-            equation({i: (k == 0).astype(float)}, y[i])
-            equation({i: np.ones(p)}, y[i + 1])
+            equation({i: deriv_row(0, 0.0)}, y[i])
+            equation({i: deriv_row(0, 1.0)}, y[i + 1])
         for i in range(n - 2):
             g = min(h[i], h[i + 1])  # keeps both sides of a row at most 1
             for r in range(1, p - 1):

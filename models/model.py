@@ -206,7 +206,8 @@ class PathPoint:
 @dataclass(frozen=True, eq=False)
 class ConditionalPathPoint(PathPoint):
     """A path point that is part of the path only while ``coordinate`` lies in
-    ``range`` (inclusive) [rad or m]."""
+    ``range`` (inclusive) [rad or m], as in the file; OpenSim (and
+    :mod:`mrsolve.kinematics.muscle_paths`) widen it by 1e-5 at both ends."""
 
     coordinate: str = ""
     range: tuple[float, float] = (-np.inf, np.inf)

@@ -81,6 +81,33 @@ def _cmd_fk(a: argparse.Namespace) -> int:
     return _finish(a, {"body_origins.sto": origins, "body_rotations.sto": rotations}, started)
 
 
+def _cmd_run(a: argparse.Namespace) -> int:
+    from mrsolve.kinematics.pipeline import (
+        geometry_files,
+        geometry_tables,
+        inverse_dynamics_table,
+        load_motion,
+    )
+    from mrsolve.models.convert import cached_conversion
+
+    from .examples import example
+
+    started = time.perf_counter()
+    ex = example(a.example)
+    out = Path(a.out or Path("out") / ex.name)
+    conv = cached_conversion(ex.path("model"))
+    print(f"model {ex.path('model')} (converted: {conv.urdf})")
+    motion = load_motion(ex.path("model"), ex.path("ik"))
+    geo, times = geometry_tables(motion, ex.t0, ex.t1, cutoff_hz=6.0)
+    tables = geometry_files(motion, geo, times)
+    tables["inverse_dynamics.sto"] = inverse_dynamics_table(
+        motion, ex.path("loads"), ex.t0, ex.t1, 6.0
+    )
+    print(f"{len(times)} frames from {ex.t0} s to {ex.t1} s, {len(motion.model.muscles)} muscles")
+    a.out = out
+    return _finish(a, tables, started)
+
+
 def _common(p: argparse.ArgumentParser, loads: bool = False) -> None:
     p.add_argument("--model", required=True, help="OpenSim model (.osim)")
     p.add_argument("--ik", required=True, help="inverse kinematics motion (.mot/.sto)")
@@ -138,6 +165,12 @@ def build_parser() -> argparse.ArgumentParser:
     _flags(p)
     p.set_defaults(run=_cmd_id)
 
+    p = sub.add_parser("run", help="run an example end to end from the shared data")
+    p.add_argument("--example", required=True, help="gait10dof18musc or gait2392")
+    p.add_argument("--out", help="output folder (default: out/<example>)")
+    _flags(p)
+    p.set_defaults(run=_cmd_run)
+
     p = sub.add_parser("fk", help="body origins and rotations in ground")
     _common(p)
     _flags(p)
@@ -150,18 +183,26 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     if a.command != "convert" and getattr(a, "cutoff", None) == 0:
         parser.error("--cutoff 0 Hz would flatten the motion; use a negative value for no filter")
-    warnings.simplefilter("default")
-    warnings.formatwarning = lambda msg, cat, *args, **kw: f"warning: {msg}\n"
-    try:
-        return a.run(a)
-    except MrsolveError as e:
-        if a.debug:
-            raise
-        print(f"mrsolve {a.command}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    # Warnings go to stderr as one "warning: ..." line each, also when main()
+    # runs inside a program (or test runner) that records warnings; the
+    # caller's warning settings are restored afterwards.
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = _show_warning
+        try:
+            return a.run(a)
+        except MrsolveError as e:
+            if a.debug:
+                raise
+            print(f"mrsolve {a.command}: error: {e}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"warning: {message}", file=sys.stderr)
 
 
 if __name__ == "__main__":

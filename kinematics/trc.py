@@ -1,0 +1,203 @@
+"""Marker trajectories from ``.trc`` files, in metres.
+
+A TRC file (tab separated) has five header lines::
+
+    PathFileType  4  (X/Y/Z)  subject01_walk1.trc
+    DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  ...
+    60.00     60.00       151        41          mm     60.00         ...
+    Frame#  Time  R.ASIS  <blank>  <blank>  L.ASIS ...
+    <blank> <blank> X1  Y1  Z1  X2 ...
+
+then one row per frame: frame number, time [s], and x, y, z of every marker
+in ``Units``. As OpenSim's ``TRCFileAdapter`` does, marker names are the
+non-blank entries of the fourth line after ``Frame#`` and ``Time``, their
+count must equal ``NumMarkers``, and a marker with any blank coordinate in a
+row is missing in that frame: all three of its coordinates become NaN (cells
+missing at the end of a row count as blank). Zeros are kept as zeros (some
+exporters write 0 for a missing marker; this reader cannot tell). An empty
+line ends the data. The second label of line 4 may be ``Time`` or anything
+else (``TRC_gait.trc`` says ``Times``, which OpenSim refuses). Positions
+are converted to [m] from ``Units`` (``mm``, ``cm``, ``m``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mrsolve.models.exceptions import DataFileError
+
+__all__ = ["MarkerTrajectories", "read_trc"]
+
+#: Length of one unit of the Units header, in [m].
+_UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "dm": 1e-1, "m": 1.0}
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerTrajectories:
+    """Markers read from a ``.trc`` file.
+
+    Attributes:
+        times: Frame times, shape ``(n,)`` [s].
+        names: Marker names, length ``k``.
+        positions: Marker positions, shape ``(n, k, 3)`` [m]; NaN where a
+            marker is missing.
+        data_rate: The DataRate header [Hz].
+        units: The Units header as written (values were scaled from it).
+        frames: Frame numbers, shape ``(n,)``.
+        metadata: All header keys and values, as text.
+        source: The file.
+
+    Unpacks as ``times, names, positions = read_trc(path)``.
+    """
+
+    times: np.ndarray
+    names: tuple[str, ...]
+    positions: np.ndarray
+    data_rate: float
+    units: str
+    frames: np.ndarray
+    metadata: dict[str, str] = field(default_factory=dict)
+    source: str = ""
+
+    def __iter__(self):
+        return iter((self.times, self.names, self.positions))
+
+    def marker(self, name: str) -> np.ndarray:
+        """Trajectory of one marker, shape ``(n, 3)`` [m]."""
+        try:
+            return self.positions[:, self.names.index(name), :]
+        except ValueError:
+            raise DataFileError(
+                self.source, f"no marker '{name}'; the markers are: {', '.join(self.names)}"
+            ) from None
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.rstrip("\r\n").split("\t")]
+
+
+def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
+    """Read a ``.trc`` marker file.
+
+    Args:
+        path: The file.
+
+    Returns:
+        The :class:`MarkerTrajectories`, positions in [m].
+
+    Raises:
+        DataFileError: Missing file; header not TRC (``PathFileType`` first,
+            the keys line, the values line); ``NumMarkers`` not matching the
+            names; unknown Units; a cell that is not a number; a row longer
+            than the markers allow; time not strictly increasing; no data.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataFileError(str(p), "file not found (expected a .trc marker file)")
+    try:
+        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as exc:
+        raise DataFileError(str(p), f"cannot be read: {exc.strerror}") from exc
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise DataFileError(
+            str(p), "line 1 does not start with 'PathFileType'; expected a TRC header of 5 lines"
+        )
+    keys = [c for c in _cells(lines[1]) if c]
+    values = [c for c in _cells(lines[2]) if c]
+    if len(keys) != len(values):
+        raise DataFileError(
+            str(p), f"line 2 has {len(keys)} header keys but line 3 has {len(values)} values"
+        )
+    meta = dict(zip(keys, values, strict=True))
+    for key in ("NumMarkers", "Units"):
+        if key not in meta:
+            raise DataFileError(str(p), f"header (line 2) has no '{key}'; it has {', '.join(keys)}")
+    try:
+        n_markers = int(meta["NumMarkers"])
+    except ValueError:
+        raise DataFileError(
+            str(p), f"NumMarkers {meta['NumMarkers']!r} is not an integer"
+        ) from None
+    units = meta["Units"]
+    if units.lower() not in _UNIT_TO_M:
+        raise DataFileError(
+            str(p), f"Units {units!r} not known; expected one of {', '.join(_UNIT_TO_M)}"
+        )
+    scale = _UNIT_TO_M[units.lower()]
+    try:
+        rate = float(meta.get("DataRate", "nan"))
+    except ValueError:
+        rate = math.nan
+
+    labels = [c for c in _cells(lines[3]) if c]
+    if len(labels) < 2 or labels[0] != "Frame#":
+        raise DataFileError(str(p), "line 4 should start with 'Frame#' and 'Time'")
+    names = tuple(labels[2:])
+    if len(names) != n_markers:
+        raise DataFileError(
+            str(p), f"line 4 names {len(names)} markers but NumMarkers is {n_markers}"
+        )
+
+    width = 2 + 3 * n_markers
+    frames: list[float] = []
+    times: list[float] = []
+    rows: list[np.ndarray] = []
+    first = 5
+    while first < len(lines) and not lines[first].strip():
+        first += 1
+    for i in range(first, len(lines)):
+        if not lines[i].strip():
+            break
+        line_no = i + 1
+        cells = _cells(lines[i])
+        if len(cells) > width and any(cells[width:]):
+            raise DataFileError(
+                str(p), f"line {line_no}: {len(cells)} cells; expected at most {width} "
+                f"(frame, time and 3 per marker for {n_markers} markers)",
+            )
+        cells = (cells + [""] * width)[:width]
+        xyz = np.full(3 * n_markers, np.nan)
+        for c, text in enumerate(cells):
+            if not text:
+                if c < 2:
+                    raise DataFileError(str(p), f"line {line_no}: frame or time is blank")
+                continue
+            try:
+                v = float(text)
+            except ValueError:
+                what = ("frame", "time")[c] if c < 2 else f"marker '{names[(c - 2) // 3]}'"
+                raise DataFileError(
+                    str(p), f"line {line_no}, {what}: {text!r} is not a number"
+                ) from None
+            if c == 0:
+                frames.append(v)
+            elif c == 1:
+                if times and not v > times[-1]:
+                    raise DataFileError(
+                        str(p), f"line {line_no}: time {text} does not increase "
+                        f"(previous {times[-1]}); times must be strictly increasing",
+                    )
+                times.append(v)
+            else:
+                xyz[c - 2] = v
+        m = xyz.reshape(n_markers, 3)
+        m[np.isnan(m).any(axis=1)] = np.nan
+        rows.append(m * scale)
+    if not rows:
+        raise DataFileError(str(p), "no data rows after the 5 header lines")
+    positions = np.array(rows)
+    positions.setflags(write=False)
+    return MarkerTrajectories(
+        times=np.array(times),
+        names=names,
+        positions=positions,
+        data_rate=rate,
+        units=units,
+        frames=np.array(frames),
+        metadata=meta,
+        source=str(p),
+    )

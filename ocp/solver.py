@@ -1,0 +1,177 @@
+"""Direct collocation of a :class:`MuscleRedundancyProblem` and its solution
+with IPOPT (exact first and second derivatives from CasADi).
+
+The per-instant function of the formulation is mapped over all control
+points and expanded to SX, so the NLP has the sparse, banded structure of
+collocation; IPOPT solves it with MUMPS unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .formulations import Formulation, bounds, data_vector, formulation, point_function
+from .guess import initial_guess
+from .problem import MuscleRedundancyProblem
+from .solution import Solution
+from .transcription import Transcription, make
+
+__all__ = ["SolverOptions", "Transcribed", "transcribe", "solve"]
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """IPOPT settings (the paper's: tolerance 1e-6, at most 2000 iterations).
+
+    Attributes:
+        tolerance: IPOPT ``tol``.
+        max_iterations: IPOPT ``max_iter``.
+        linear_solver: ``mumps`` (bundled) or another IPOPT linear solver
+            available in the CasADi build (e.g. ``ma57``, ``spral``).
+        verbose: Print IPOPT's iterations.
+        extra: More IPOPT options by name.
+    """
+
+    tolerance: float = 1e-6
+    max_iterations: int = 2000
+    linear_solver: str = "mumps"
+    verbose: bool = True
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class Transcribed:
+    """The NLP of one problem, formulation and transcription.
+
+    Attributes:
+        problem, form, transcription: What it was made from.
+        nlp: CasADi NLP dict (x, f, g).
+        x_shape, u_shape: (rows, columns) of the state and control matrices.
+        state_times, control_times: Grids [s].
+        lbx, ubx: Variable bounds (flattened like ``nlp['x']``).
+        n_defects: Number of defect constraints (they come first in g).
+    """
+
+    problem: MuscleRedundancyProblem
+    form: Formulation
+    transcription: Transcription
+    nlp: dict
+    x_shape: tuple[int, int]
+    u_shape: tuple[int, int]
+    state_times: np.ndarray
+    control_times: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    n_defects: int
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (nx, ns) and controls (nu, nc) from the NLP vector."""
+        nx, ns = self.x_shape
+        nu, nc = self.u_shape
+        w = np.asarray(w).ravel()
+        x = w[: nx * ns].reshape(ns, nx).T
+        u = w[nx * ns :].reshape(nc, nu).T
+        return x, u
+
+    def join(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(x).T.ravel(), np.asarray(u).T.ravel()])
+
+
+def transcribe(
+    problem: MuscleRedundancyProblem, form: Formulation, transcription: Transcription
+) -> Transcribed:
+    """Build the NLP."""
+    fn = point_function(problem, form)
+    t0, t1 = problem.solve_t0, problem.solve_t1
+    h = (t1 - t0) / transcription.intervals
+    ts = transcription.state_times(t0, t1)
+    tc = transcription.control_times(t0, t1)
+    nx, nu = fn.size1_in(0), fn.size1_in(1)
+    ns, nc = ts.size, tc.size
+    xs = ca.MX.sym("X", nx, ns)
+    us = ca.MX.sym("U", nu, nc)
+    p = ca.DM(data_vector(problem, tc))
+    mapped = fn.map(nc)
+    xdot, path, cost = mapped(xs[:, transcription.control_state_index()], us, p)
+    defects = transcription.defects(xs, xdot, h)
+    g = ca.vertcat(ca.vec(defects), ca.vec(path))
+    f = transcription.quadrature(cost, h)
+    w = ca.vertcat(ca.vec(xs), ca.vec(us))
+    x_lo, x_hi, u_lo, u_hi = bounds(problem, form)
+    lbx = np.concatenate([np.tile(x_lo, ns), np.tile(u_lo, nc)])
+    ubx = np.concatenate([np.tile(x_hi, ns), np.tile(u_hi, nc)])
+    return Transcribed(
+        problem,
+        form,
+        transcription,
+        {"x": w, "f": f, "g": g},
+        (nx, ns),
+        (nu, nc),
+        ts,
+        tc,
+        lbx,
+        ubx,
+        int(defects.numel()),
+    )
+
+
+def _ipopt(options: SolverOptions) -> dict:
+    ipopt = {
+        "tol": options.tolerance,
+        "max_iter": options.max_iterations,
+        "linear_solver": options.linear_solver,
+        "print_level": 5 if options.verbose else 0,
+        "nlp_scaling_method": "gradient-based",
+        "mu_strategy": "adaptive",
+    }
+    ipopt.update(options.extra)
+    return {"expand": True, "ipopt": ipopt, "print_time": False}
+
+
+def solve(
+    problem: MuscleRedundancyProblem,
+    *,
+    formulation_number: int = 3,
+    transcription: str | Transcription = "lgr",
+    intervals: int = 100,
+    degree: int = 3,
+    guess: str | np.ndarray = "arbitrary",
+    options: SolverOptions | None = None,
+    fixed_initial_state: np.ndarray | None = None,
+) -> Solution:
+    """Solve the problem by direct collocation.
+
+    Args:
+        problem: The declared problem.
+        formulation_number: 1 to 4 (the paper's; 3 is the fastest robust one).
+        transcription: ``lgr`` or ``trapezoidal``, or a Transcription.
+        intervals: Number of mesh intervals (paper: 100).
+        degree: Collocation degree for ``lgr`` (paper: 3).
+        guess: ``arbitrary``, ``hot``, or an NLP vector (warm start).
+        options: IPOPT settings.
+        fixed_initial_state: Fix the states at the initial time to these
+            values (2M,) (used by the costate check).
+    """
+    options = options or SolverOptions()
+    form = formulation(formulation_number)
+    tr = transcription if not isinstance(transcription, str) else make(
+        transcription, intervals, degree
+    )
+    started = time.perf_counter()
+    t = transcribe(problem, form, tr)
+    solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, _ipopt(options))
+    build = time.perf_counter() - started
+    w0 = guess if isinstance(guess, np.ndarray) else initial_guess(t, guess)
+    lbx, ubx = t.lbx.copy(), t.ubx.copy()
+    if fixed_initial_state is not None:
+        nx = t.x_shape[0]
+        lbx[:nx] = ubx[:nx] = fixed_initial_state
+    started = time.perf_counter()
+    res = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+    seconds = time.perf_counter() - started
+    stats = solver.stats()
+    return Solution.from_nlp(t, res, stats, build, seconds)

@@ -1,0 +1,121 @@
+"""Static optimization: at every instant, minimize the sum of squared
+activations plus w times the squared reserve inputs, subject to the moment
+balance of eq. 11 with rigid tendons (force-length-velocity included):
+
+    min  sum_i ( sum_m a_mi^2 + w sum_k e_Tki^2 )
+    s.t. sum_m d_mki (a_mi F^a_mi + F^p_mi) + T_max e_Tki = T_IDki
+         a_min <= a <= 1,  -1 <= e_T <= 1
+
+The instants are independent, so all of them are stacked into one sparse
+convex QP and solved in a single IPOPT call (a handful of iterations).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from mrsolve.kinematics.storage import Table
+from mrsolve.muscles import equilibrium
+
+from .problem import MuscleRedundancyProblem
+
+__all__ = ["StaticSolution", "static_optimization"]
+
+
+@dataclass(frozen=True, eq=False)
+class StaticSolution:
+    """Static optimization results at `times`.
+
+    Attributes:
+        times: (n,) [s].
+        activations: (n, M) [-].
+        reserves: (n, K) reserve torques [N m].
+        tendon_forces: (n, M) [N] (rigid tendon: equal to the fiber force
+            along the tendon).
+        objective: Sum over instants of the cost integrand [-].
+        status: IPOPT's return status.
+        iterations: IPOPT iterations.
+        solve_seconds: [s].
+        muscles, coordinates: Names of the columns.
+    """
+
+    times: np.ndarray
+    activations: np.ndarray
+    reserves: np.ndarray
+    tendon_forces: np.ndarray
+    objective: float
+    status: str
+    iterations: int
+    solve_seconds: float
+    muscles: tuple[str, ...]
+    coordinates: tuple[str, ...]
+
+    @property
+    def converged(self) -> bool:
+        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+    def tables(self) -> dict[str, Table]:
+        rlab = tuple(f"{c}_reserve" for c in self.coordinates)
+        return {
+            "activations.sto": Table(self.times, self.muscles, self.activations, name="activations"),
+            "tendon_forces.sto": Table(
+                self.times, self.muscles, self.tendon_forces, name="tendon_forces"
+            ),
+            "reserves.sto": Table(self.times, rlab, self.reserves, name="reserves"),
+        }
+
+
+def static_optimization(
+    problem: MuscleRedundancyProblem,
+    times: np.ndarray | None = None,
+    *,
+    activation_bounds: tuple[float, float] | None = None,
+    verbose: bool = False,
+) -> StaticSolution:
+    """Solve static optimization at `times` [s] (default: the problem's data
+    frames). Activation bounds default to the problem's."""
+    data = problem.data if times is None else problem.data.sample(times)
+    t = data.times
+    n, m, k = t.size, problem.n_muscles, problem.n_coordinates
+    active, passive = equilibrium.rigid_tendon_forces(problem.muscles, data.length, data.velocity)
+    active, passive = np.asarray(active), np.asarray(passive)  # (n, M) [N]
+    lo, hi = activation_bounds or problem.bounds.activation
+    a = ca.SX.sym("a", m, n)
+    e = ca.SX.sym("e", k, n)
+    g = []
+    for i in range(n):
+        arm = ca.DM(data.moment_arm[i])  # (M, K)
+        force = a[:, i] * ca.DM(active[i]) + ca.DM(passive[i])
+        g.append(ca.mtimes(arm.T, force) + problem.max_reserve * e[:, i] - ca.DM(data.torque[i]))
+    f = ca.sumsqr(a) + problem.weight * ca.sumsqr(e)
+    w = ca.vertcat(ca.vec(a), ca.vec(e))
+    opts = {
+        "ipopt": {"print_level": 5 if verbose else 0, "tol": 1e-10, "max_iter": 200},
+        "print_time": False,
+    }
+    solver = ca.nlpsol("static", "ipopt", {"x": w, "f": f, "g": ca.vertcat(*g)}, opts)
+    lbx = np.r_[np.full(m * n, lo), np.full(k * n, problem.bounds.reserve[0])]
+    ubx = np.r_[np.full(m * n, hi), np.full(k * n, problem.bounds.reserve[1])]
+    started = time.perf_counter()
+    res = solver(x0=np.r_[np.full(m * n, 0.1), np.zeros(k * n)], lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+    seconds = time.perf_counter() - started
+    sol = np.asarray(res["x"]).ravel()
+    act = sol[: m * n].reshape(n, m)
+    res_in = sol[m * n :].reshape(n, k)
+    stats = solver.stats()
+    return StaticSolution(
+        t,
+        act,
+        res_in * problem.max_reserve,
+        act * active + passive,
+        float(res["f"]),
+        str(stats.get("return_status", "")),
+        int(stats.get("iter_count", -1)),
+        seconds,
+        tuple(problem.muscles.names),
+        tuple(problem.coordinates),
+    )

@@ -1,0 +1,168 @@
+"""Transcriptions of the optimal control problem, chosen by name.
+
+A transcription places the states and the controls on a time grid and turns
+the dynamics into algebraic defect constraints and the cost integral into a
+quadrature:
+
+- ``lgr``: Legendre-Gauss-Radau collocation of degree d (the paper's: d = 3)
+  on N equal mesh intervals. States at the interval starts and the d Radau
+  points of each interval (the last one is the next interval's start);
+  controls, dynamics and path constraints at the Radau points.
+- ``trapezoidal``: states and controls at the N + 1 mesh points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["TranscriptionKind", "Transcription", "LegendreGaussRadau", "Trapezoidal", "make"]
+
+
+class TranscriptionKind(str, Enum):
+    LGR = "lgr"
+    TRAPEZOIDAL = "trapezoidal"
+
+
+@dataclass(frozen=True)
+class Transcription:
+    """Common interface: the grids, the defects and the quadrature.
+
+    Attributes:
+        intervals: Number of equal mesh intervals N.
+    """
+
+    intervals: int
+
+    name = "base"
+
+    def state_times(self, t0: float, t1: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def control_state_index(self) -> np.ndarray:
+        """Index into the state grid of each control point."""
+        raise NotImplementedError
+
+    def mesh_state_index(self) -> np.ndarray:
+        """Index into the state grid of each mesh point (N + 1)."""
+        raise NotImplementedError
+
+    def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
+        """Defect constraints (= 0) from states x (nx, n_states) and state
+        derivatives at the control points xdot (nx, n_controls); h [s]."""
+        raise NotImplementedError
+
+    def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
+        """Integral over the horizon of a (1, n_controls) integrand [.. s]."""
+        raise NotImplementedError
+
+    def control_times(self, t0: float, t1: float) -> np.ndarray:
+        return self.state_times(t0, t1)[self.control_state_index()]
+
+
+@dataclass(frozen=True)
+class LegendreGaussRadau(Transcription):
+    """Radau collocation of degree `degree` (number of collocation points per
+    interval)."""
+
+    degree: int = 3
+    name = "lgr"
+
+    def _tau(self) -> np.ndarray:
+        return np.array([0.0, *ca.collocation_points(self.degree, "radau")])
+
+    def _matrices(self):
+        tau = self._tau()
+        d = self.degree
+        # C[r, j]: derivative at tau_j of the Lagrange basis polynomial r over
+        # the d+1 points (states); w[j]: Radau quadrature weights.
+        c = np.zeros((d + 1, d + 1))
+        for r in range(d + 1):
+            basis = np.poly1d([1.0])
+            for s in range(d + 1):
+                if s != r:
+                    basis *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
+            dbasis = np.polyder(basis)
+            for j in range(d + 1):
+                c[r, j] = dbasis(tau[j])
+        w = np.zeros(d)
+        for j in range(d):
+            basis = np.poly1d([1.0])
+            for s in range(d):
+                if s != j:
+                    basis *= np.poly1d([1.0, -tau[s + 1]]) / (tau[j + 1] - tau[s + 1])
+            integral = np.polyint(basis)
+            w[j] = integral(1.0) - integral(0.0)
+        return c, w
+
+    def state_times(self, t0: float, t1: float) -> np.ndarray:
+        h = (t1 - t0) / self.intervals
+        tau = self._tau()
+        starts = t0 + h * np.arange(self.intervals)
+        inner = (starts[:, None] + h * tau[None, 1:]).ravel()
+        return np.concatenate([[t0], inner])
+
+    def control_state_index(self) -> np.ndarray:
+        return np.arange(1, self.intervals * self.degree + 1)
+
+    def mesh_state_index(self) -> np.ndarray:
+        return np.arange(0, self.intervals * self.degree + 1, self.degree)
+
+    def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
+        c, _ = self._matrices()
+        d, n = self.degree, self.intervals
+        nx = x.shape[0]
+        # States of interval k are columns k*d .. k*d + d; reshape so that all
+        # intervals are handled by one matrix product.
+        cols = [x[:, k * d : k * d + d + 1] for k in range(n)]
+        stacked = ca.vertcat(*cols)  # (n*nx, d+1)
+        deriv = ca.mtimes(stacked, ca.DM(c[:, 1:])) / h  # (n*nx, d)
+        xd = ca.vertcat(*[xdot[:, k * d : (k + 1) * d] for k in range(n)])
+        del nx
+        return deriv - xd
+
+    def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
+        _, w = self._matrices()
+        weights = np.tile(w, self.intervals) * h
+        return ca.mtimes(integrand, ca.DM(weights))
+
+
+@dataclass(frozen=True)
+class Trapezoidal(Transcription):
+    """Trapezoidal rule: second-order accurate, states and controls at the
+    mesh points."""
+
+    name = "trapezoidal"
+
+    def state_times(self, t0: float, t1: float) -> np.ndarray:
+        return np.linspace(t0, t1, self.intervals + 1)
+
+    def control_state_index(self) -> np.ndarray:
+        return np.arange(self.intervals + 1)
+
+    def mesh_state_index(self) -> np.ndarray:
+        return np.arange(self.intervals + 1)
+
+    def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
+        return x[:, 1:] - x[:, :-1] - 0.5 * h * (xdot[:, 1:] + xdot[:, :-1])
+
+    def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
+        w = np.full(self.intervals + 1, h)
+        w[[0, -1]] = 0.5 * h
+        return ca.mtimes(integrand, ca.DM(w))
+
+
+def make(name: str, intervals: int = 100, degree: int = 3) -> Transcription:
+    """A transcription by name: ``lgr`` (the default in the paper, degree 3)
+    or ``trapezoidal``."""
+    kind = TranscriptionKind(name.lower())
+    if intervals < 1:
+        raise ValueError(f"intervals must be at least 1, got {intervals}")
+    if kind is TranscriptionKind.LGR:
+        if degree < 1:
+            raise ValueError(f"degree must be at least 1, got {degree}")
+        return LegendreGaussRadau(intervals, degree)
+    return Trapezoidal(intervals)
