@@ -74,7 +74,8 @@ def _find_mesh(name: str, search: tuple[Path, ...]) -> Path | None:
 
 
 def _up_to_date(dst: Path, src: Path) -> bool:
-    """Whether `dst` exists and is newer than `src` (as :func:`~mrsolve.models.meshes.convert_mesh` checks)."""
+    """Whether `dst` exists and is newer than `src`, as
+    :func:`~mrsolve.models.meshes.convert_mesh` checks."""
     try:
         return dst.stat().st_mtime_ns > src.stat().st_mtime_ns
     except OSError:

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-
 from mrsolve.muscles import activation_derivative, equilibrium
 
 from .problem import MuscleRedundancyProblem
@@ -103,17 +102,21 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
         ft = s
         if form.implicit:
             sdot = problem.tendon_force_scale * extra
-            path.append(equilibrium.f3(params, a, ft, extra, lmt, vmt, problem.tendon_force_scale))
+            path.append(
+                equilibrium.f3(
+                    params, a, ft, extra, lmt, vmt, problem.tendon_force_scale, normalized=True
+                )
+            )
         else:
             sdot = equilibrium.f1(params, a, ft, lmt, vmt)
     else:
         ft = equilibrium.tendon_force_from_fiber_length(params, s, lmt)
         if form.implicit:
-            sdot = params.max_contraction_velocity / params.optimal_fiber_length * extra
-            path.append(equilibrium.f4(params, a, s, extra, lmt))
+            sdot = params.v_Mmax / params.l_M0 * extra
+            path.append(equilibrium.f4(params, a, s, extra, lmt, normalized=True))
         else:
             sdot = equilibrium.f2(params, a, s, lmt, vmt)
-    force = ft * params.max_isometric_force  # [N]
+    force = ft * params.F_M0  # [N]
     balance = ca.mtimes(arms.T, force) + problem.max_reserve * reserve - torque
     path.insert(0, balance)
     cost = ca.sumsqr(e) + problem.weight * ca.sumsqr(reserve)

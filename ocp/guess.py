@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from mrsolve.muscles import equilibrium
 
 __all__ = ["initial_guess", "GUESSES"]
@@ -40,7 +39,7 @@ def initial_guess(t, name: str) -> np.ndarray:
 
         so = static_optimization(p, t.state_times)
         a = so.activations.T  # (M, ns)
-        ft = (so.tendon_forces / p.muscles.max_isometric_force).T
+        ft = (so.tendon_forces / p.muscles.F_M0).T
         lmt = p.data.sample(t.state_times).length.T
         lm = np.asarray(equilibrium.fiber_length_from_tendon_force(p.muscles, ft.T, lmt.T)).T
         s = ft if tendon else lm
@@ -52,7 +51,7 @@ def initial_guess(t, name: str) -> np.ndarray:
             if tendon:
                 u_rows.append(ds / p.tendon_force_scale)
             else:
-                scale = (p.muscles.max_contraction_velocity / p.muscles.optimal_fiber_length)
+                scale = p.muscles.v_Mmax / p.muscles.l_M0
                 u_rows.append(ds / scale[:, None])
         u_rows.append((so.reserves / p.max_reserve).T[:, ci])
         u = np.vstack(u_rows)

@@ -14,8 +14,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-
 from mrsolve.kinematics.external_loads import read_external_loads
 from mrsolve.kinematics.inverse_dynamics import applied_loads, inverse_dynamics
 from mrsolve.kinematics.muscle_paths import path_geometry
@@ -23,6 +21,7 @@ from mrsolve.kinematics.pipeline import Motion, coordinate_splines, generalized_
 from mrsolve.kinematics.storage import Table, read_table
 from mrsolve.models.exceptions import DataFileError, MrsolveError
 from mrsolve.muscles import MuscleParameters
+from scipy.interpolate import CubicSpline
 
 __all__ = ["Bounds", "MuscleRedundancyProblem", "ProblemData", "build_problem"]
 

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from mrsolve.kinematics.storage import Table, write_sto
 from mrsolve.muscles import equilibrium
 
@@ -133,7 +132,7 @@ class Solution:
     @property
     def tendon_forces(self) -> np.ndarray:
         """(n, M) tendon forces [N]."""
-        return self.normalized_tendon_forces * self.problem.muscles.max_isometric_force
+        return self.normalized_tendon_forces * self.problem.muscles.F_M0
 
     @property
     def fiber_lengths(self) -> np.ndarray:
@@ -143,9 +142,9 @@ class Solution:
         s = self.states()[m:, si].T
         params = self.problem.muscles
         if self.transcribed.form.contraction_state == "fiber_length":
-            return s * params.optimal_fiber_length
+            return s * params.l_M0
         lm = equilibrium.fiber_length_from_tendon_force(params, s, self._data().length)
-        return np.asarray(lm) * params.optimal_fiber_length
+        return np.asarray(lm) * params.l_M0
 
     # ---- files -------------------------------------------------------------------
     def summary(self) -> dict:

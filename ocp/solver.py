@@ -158,8 +158,10 @@ def solve(
     """
     options = options or SolverOptions()
     form = formulation(formulation_number)
-    tr = transcription if not isinstance(transcription, str) else make(
-        transcription, intervals, degree
+    tr = (
+        transcription
+        if not isinstance(transcription, str)
+        else make(transcription, intervals, degree)
     )
     started = time.perf_counter()
     t = transcribe(problem, form, tr)

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-
 from mrsolve.kinematics.storage import Table
 from mrsolve.muscles import equilibrium
 
@@ -61,7 +60,9 @@ class StaticSolution:
     def tables(self) -> dict[str, Table]:
         rlab = tuple(f"{c}_reserve" for c in self.coordinates)
         return {
-            "activations.sto": Table(self.times, self.muscles, self.activations, name="activations"),
+            "activations.sto": Table(
+                self.times, self.muscles, self.activations, name="activations"
+            ),
             "tendon_forces.sto": Table(
                 self.times, self.muscles, self.tendon_forces, name="tendon_forces"
             ),

@@ -311,6 +311,7 @@ def test_bad_model(capsys, case: Case, what: str, command: str) -> None:
         ("wrap_object", "<PathWrap name='hamstrings_r_femur_wrap'> in muscle hamstrings_r"),
         ("constraint", "<CoordinateCouplerConstraint name='knee_coupler'> in ConstraintSet"),
     ],
+    ids=["wrap_object", "constraint"],
 )
 def test_unsupported_ignored_with_a_warning(
     capsys, case: Case, what: str, element: str, command: str
@@ -455,7 +456,8 @@ def test_malformed_mesh_leaves_no_partial_conversion(capsys, case: Case) -> None
 
 
 def _script() -> str:
-    found = shutil.which("mrsolve") or shutil.which("mrsolve", path=str(Path(sys.executable).parent))
+    beside_python = shutil.which("mrsolve", path=str(Path(sys.executable).parent))
+    found = beside_python or shutil.which("mrsolve")
     if found is None:
         pytest.skip("the mrsolve console script is not installed")
     return found

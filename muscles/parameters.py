@@ -1,0 +1,223 @@
+"""Per-muscle Hill-model parameters, read once from a :class:`Model`.
+
+:class:`MuscleParameters` holds one read-only float array per parameter,
+with one entry per muscle, plus the :class:`CurveSet` of the characteristics.
+Every function of :mod:`mrsolve.muscles.equilibrium` takes it as its first
+argument; the arrays broadcast against the last axis of NumPy inputs and
+against the rows of CasADi column vectors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from .activation import SMOOTHING, TAU_A, TAU_D
+from .curves import PAPER, CurveSet, curve_set
+
+if TYPE_CHECKING:
+    from mrsolve.models.model import Model
+
+__all__ = ["MuscleParameters"]
+
+_ARRAYS = ("F_M0", "l_M0", "l_Ts", "alpha0", "v_Mmax", "tau_a", "tau_d", "b")
+_CURVE_FIELDS = frozenset(f.name for f in dataclasses.fields(CurveSet)) - {"name"}
+
+
+@dataclass(frozen=True, eq=False)
+class MuscleParameters:
+    """Parameters of n Hill-type muscle-tendon units (SI units).
+
+    Scalars given to the constructor (or to :meth:`with_`) are broadcast to
+    one value per muscle.
+
+    Attributes:
+        names: Muscle names, (n,).
+        F_M0: Maximal isometric force F_M^0 [N], (n,).
+        l_M0: Optimal fiber length l_M^0 [m], (n,).
+        l_Ts: Tendon slack length l_T^s [m], (n,).
+        alpha0: Pennation angle at optimal fiber length alpha_0 [rad], (n,).
+        v_Mmax: Maximal fiber velocity v_M^max [m/s], (n,).
+        tau_a: Activation time constant [s], (n,).
+        tau_d: Deactivation time constant [s], (n,).
+        b: Smoothness of the activation/deactivation switch [-], (n,).
+        curves: Constants of the dimensionless characteristics.
+    """
+
+    names: tuple[str, ...]
+    F_M0: np.ndarray
+    l_M0: np.ndarray
+    l_Ts: np.ndarray
+    alpha0: np.ndarray
+    v_Mmax: np.ndarray
+    tau_a: np.ndarray = field(default=TAU_A)
+    tau_d: np.ndarray = field(default=TAU_D)
+    b: np.ndarray = field(default=SMOOTHING)
+    curves: CurveSet = PAPER
+
+    def __post_init__(self) -> None:
+        names = (self.names,) if isinstance(self.names, str) else tuple(self.names)
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "curves", curve_set(self.curves))
+        n = len(names)
+        for key in _ARRAYS:
+            value = np.array(getattr(self, key), dtype=float)
+            try:
+                value = np.broadcast_to(value, (n,)).copy()
+            except ValueError:
+                raise ValueError(
+                    f"{key} has shape {value.shape}, expected a scalar or ({n},) "
+                    f"for muscles {', '.join(names)}"
+                ) from None
+            value.setflags(write=False)
+            object.__setattr__(self, key, value)
+        for key in ("F_M0", "l_M0", "l_Ts", "v_Mmax", "tau_a", "tau_d", "b"):
+            self._check(key, lambda v: v > 0, "> 0")
+        self._check("alpha0", lambda v: (v >= 0) & (v < math.pi / 2), "in [0, pi/2)")
+
+    def _check(self, key: str, ok: Callable[[np.ndarray], np.ndarray], requirement: str) -> None:
+        bad = ~ok(getattr(self, key))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"muscle {self.names[i]!r}: {key} = {getattr(self, key)[i]!r}, "
+                f"must be {requirement}"
+            )
+
+    @classmethod
+    def from_model(
+        cls,
+        model: Model,
+        names: Sequence[str] | None = None,
+        curves: str | CurveSet = "paper",
+        tau_a: float | Sequence[float] | None = None,
+        tau_d: float | Sequence[float] | None = None,
+        kT: float | None = None,
+        *,
+        time_constants: Literal["paper", "model"] = "paper",
+        b: float | Sequence[float] = SMOOTHING,
+        max_contraction_velocity: float | None = None,
+    ) -> MuscleParameters:
+        """Parameters of the muscles of `model`.
+
+        Args:
+            model: The model.
+            names: Muscles to take, in this order; None takes all, in file order.
+            curves: ``paper`` or ``opensim`` (or a :class:`CurveSet`).
+            tau_a: Activation time constant [s]; overrides `time_constants`.
+            tau_d: Deactivation time constant [s]; overrides `time_constants`.
+            kT: Tendon stiffness parameter [-] replacing that of `curves`
+                (e.g. 1000 for the paper's nearly rigid verification).
+            time_constants: ``paper`` for 0.015 s / 0.060 s, ``model`` for
+                each muscle's activation/deactivation_time_constant (the
+                paper's value where the file has none).
+            b: Activation switch smoothness [-].
+            max_contraction_velocity: Maximal fiber velocity in optimal fiber
+                lengths per second [1/s] replacing the file's (the paper: 10).
+
+        Returns:
+            Parameters with v_Mmax = max_contraction_velocity * l_M0 [m/s]
+            (OpenSim files give it in optimal fiber lengths per second).
+        """
+        if time_constants not in ("paper", "model"):
+            raise ValueError(f"time_constants must be 'paper' or 'model', got {time_constants!r}")
+        muscles = model.muscles if names is None else tuple(model.muscle(n) for n in names)
+        from_file = time_constants == "model"
+
+        def constant(given, attribute: str, default: float):
+            if given is not None:
+                return given
+            if not from_file:
+                return default
+            return [
+                default if getattr(m, attribute) is None else getattr(m, attribute) for m in muscles
+            ]
+
+        chosen = curve_set(curves)
+        if kT is not None:
+            chosen = chosen.with_(kT=float(kT))
+        l_M0 = np.array([m.optimal_fiber_length for m in muscles], dtype=float)
+        vmax = (
+            np.array([m.max_contraction_velocity for m in muscles], dtype=float)
+            if max_contraction_velocity is None
+            else max_contraction_velocity
+        )
+        return cls(
+            names=tuple(m.name for m in muscles),
+            F_M0=[m.max_isometric_force for m in muscles],
+            l_M0=l_M0,
+            l_Ts=[m.tendon_slack_length for m in muscles],
+            alpha0=[m.pennation_angle_at_optimal for m in muscles],
+            v_Mmax=vmax * l_M0,
+            tau_a=constant(tau_a, "activation_time_constant", TAU_A),
+            tau_d=constant(tau_d, "deactivation_time_constant", TAU_D),
+            b=b,
+            curves=chosen,
+        )
+
+    def with_(self, **changes) -> MuscleParameters:
+        """A copy with some parameters replaced. Keys are the attributes of
+        this class or of :class:`CurveSet` (which replace constants of
+        `curves`); scalars are broadcast, e.g.
+        ``params.with_(tau_a=0.005, tau_d=0.005, kT=1000)``."""
+        curve_changes = {k: changes.pop(k) for k in list(changes) if k in _CURVE_FIELDS}
+        if curve_changes:
+            base = curve_set(changes.get("curves", self.curves))
+            changes["curves"] = base.with_(**curve_changes)
+        return dataclasses.replace(self, **changes)
+
+    def subset(self, muscles: Sequence[str | int]) -> MuscleParameters:
+        """The parameters of some muscles, by name or index, in that order."""
+        index = [self.index(m) if isinstance(m, str) else int(m) for m in muscles]
+        arrays = {key: getattr(self, key)[index] for key in _ARRAYS}
+        return dataclasses.replace(self, names=tuple(self.names[i] for i in index), **arrays)
+
+    def index(self, name: str) -> int:
+        """Position of muscle `name`."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no muscle {name!r}; muscles: {', '.join(self.names)}") from None
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @property
+    def n_muscles(self) -> int:
+        return len(self.names)
+
+    @property
+    def fiber_width(self) -> np.ndarray:
+        """Constant fiber 'height' l_M^0 sin(alpha_0) [m] of eq. 6, (n,)."""
+        return self.l_M0 * np.sin(self.alpha0)
+
+    # OpenSim property names, for readers who think in them.
+    @property
+    def max_isometric_force(self) -> np.ndarray:
+        """F_M0 [N]."""
+        return self.F_M0
+
+    @property
+    def optimal_fiber_length(self) -> np.ndarray:
+        """l_M0 [m]."""
+        return self.l_M0
+
+    @property
+    def tendon_slack_length(self) -> np.ndarray:
+        """l_Ts [m]."""
+        return self.l_Ts
+
+    @property
+    def pennation_angle_at_optimal(self) -> np.ndarray:
+        """alpha0 [rad]."""
+        return self.alpha0
+
+    @property
+    def max_contraction_velocity(self) -> np.ndarray:
+        """v_Mmax in [m/s] (not optimal fiber lengths per second as in files)."""
+        return self.v_Mmax
