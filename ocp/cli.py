@@ -81,31 +81,153 @@ def _cmd_fk(a: argparse.Namespace) -> int:
     return _finish(a, {"body_origins.sto": origins, "body_rotations.sto": rotations}, started)
 
 
-def _cmd_run(a: argparse.Namespace) -> int:
-    from mrsolve.kinematics.pipeline import (
-        geometry_files,
-        geometry_tables,
-        inverse_dynamics_table,
-        load_motion,
-    )
-    from mrsolve.models.convert import cached_conversion
+def _problem_inputs(a: argparse.Namespace):
+    """(motion, coordinates, t0, t1, loads, id_file) from the solve/static
+    arguments or from an example."""
+    from mrsolve.kinematics.pipeline import load_motion
 
-    from .examples import example
+    if getattr(a, "example", None):
+        from .examples import example
+
+        ex = example(a.example)
+        motion = load_motion(ex.path("model"), ex.path("ik"))
+        return motion, ex.coordinates, ex.t0, ex.t1, ex.path("loads"), None
+    if not a.loads and not a.id:
+        raise _UsageError("give --loads LOADS.xml or --id ID.sto")
+    motion = load_motion(a.model, a.ik, ignore_unsupported=a.ignore_unsupported)
+    times = motion.table.times
+    coords = tuple(c.strip() for c in a.coordinates.split(",") if c.strip())
+    t0 = times[0] if a.t0 is None else a.t0
+    t1 = times[-1] if a.t1 is None else a.t1
+    return motion, coords, t0, t1, a.loads, a.id
+
+
+def _build(a: argparse.Namespace):
+    from mrsolve.models.exceptions import DataFileError
+
+    from .problem import Bounds, build_problem
+
+    motion, coords, t0, t1, loads, id_file = _problem_inputs(a)
+    muscles = tuple(m for m in (a.muscles or "").split(",") if m) or None
+    try:
+        problem = build_problem(
+            motion,
+            coords,
+            t0,
+            t1,
+            loads=loads,
+            id_file=id_file,
+            muscles=muscles,
+            cutoff_hz=None if a.cutoff < 0 else a.cutoff,
+            curves=a.curves,
+            bounds=Bounds(activation=(a.min_activation, 1.0)),
+        )
+    except KeyError as e:
+        raise DataFileError(motion.model.source, str(e.args[0])) from None
+    print(
+        f"problem: {problem.n_muscles} muscles, {problem.n_coordinates} coordinates "
+        f"({', '.join(problem.coordinates)}), {t0} s to {t1} s "
+        f"(solved {problem.solve_t0:.4f} s to {problem.solve_t1:.4f} s)"
+    )
+    return problem
+
+
+def _cmd_solve(a: argparse.Namespace) -> int:
+    from .solver import SolverOptions, solve
 
     started = time.perf_counter()
-    ex = example(a.example)
-    out = Path(a.out or Path("out") / ex.name)
-    conv = cached_conversion(ex.path("model"))
-    print(f"model {ex.path('model')} (converted: {conv.urdf})")
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    geo, times = geometry_tables(motion, ex.t0, ex.t1, cutoff_hz=6.0)
-    tables = geometry_files(motion, geo, times)
-    tables["inverse_dynamics.sto"] = inverse_dynamics_table(
-        motion, ex.path("loads"), ex.t0, ex.t1, 6.0
+    problem = _build(a)
+    sol = solve(
+        problem,
+        formulation_number=a.formulation,
+        transcription=a.transcription,
+        intervals=a.intervals,
+        degree=a.degree,
+        guess=a.guess,
+        options=SolverOptions(linear_solver=a.linear_solver, verbose=not a.quiet),
     )
-    print(f"{len(times)} frames from {ex.t0} s to {ex.t1} s, {len(motion.model.muscles)} muscles")
-    a.out = out
-    return _finish(a, tables, started)
+    out = Path(a.out or Path("out") / (a.example or "solve"))
+    paths = sol.write(out, {"guess": a.guess})
+    for p in paths:
+        print(f"wrote {p}")
+    print(
+        f"formulation {a.formulation}, {a.transcription} {a.intervals} intervals, guess {a.guess}: "
+        f"{sol.status} in {sol.iterations} iterations, objective {sol.objective:.6g}, "
+        f"max |reserve| {abs(sol.reserves).max():.3g} N m, build {sol.build_seconds:.2f} s, "
+        f"solve {sol.solve_seconds:.2f} s (total {time.perf_counter() - started:.2f} s)"
+    )
+    print(f"results in {out.resolve()}")
+    return 0 if sol.converged else 1
+
+
+def _cmd_static(a: argparse.Namespace) -> int:
+    import json
+
+    from mrsolve.kinematics.pipeline import write_tables
+
+    from .static_optimization import static_optimization
+
+    started = time.perf_counter()
+    problem = _build(a)
+    times = problem.data.times
+    keep = (times >= problem.t0 - 1e-9) & (times <= problem.t1 + 1e-9)
+    so = static_optimization(problem, times[keep], verbose=not a.quiet)
+    out = Path(a.out or Path("out") / ((a.example or "static") + "_static"))
+    paths = write_tables(out, so.tables())
+    summary = {
+        "method": "static optimization",
+        "converged": so.converged,
+        "ipopt_status": so.status,
+        "iterations": so.iterations,
+        "objective": so.objective,
+        "solve_seconds": round(so.solve_seconds, 4),
+        "max_abs_reserve": float(abs(so.reserves).max()),
+        "muscles": list(so.muscles),
+        "coordinates": list(so.coordinates),
+        "source": problem.source,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    for p in [*paths, out / "summary.json"]:
+        print(f"wrote {p}")
+    print(
+        f"static optimization: {so.status}, {so.times.size} frames in {so.solve_seconds:.2f} s "
+        f"(total {time.perf_counter() - started:.2f} s); results in {out.resolve()}"
+    )
+    return 0 if so.converged else 1
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _ocp_args(p: argparse.ArgumentParser, example: bool) -> None:
+    if example:
+        p.add_argument("--example", required=True, help="gait10dof18musc or gait2392")
+    else:
+        p.add_argument("--model", required=True, help="OpenSim model (.osim)")
+        p.add_argument("--ik", required=True, help="inverse kinematics motion (.mot/.sto)")
+        p.add_argument("--loads", help="ExternalLoads (.xml) for inverse dynamics")
+        p.add_argument("--id", help="inverse dynamics (.sto) to use instead of --loads")
+        p.add_argument("--t0", type=float, help="start of the reported window [s]")
+        p.add_argument("--t1", type=float, help="end of the reported window [s]")
+        p.add_argument(
+            "--coordinates", required=True, help="comma-separated coordinates to balance"
+        )
+    p.add_argument("--muscles", help="comma-separated muscles (default: all that span them)")
+    p.add_argument("--cutoff", type=float, default=6.0, help="low-pass cutoff [Hz] (-1: none)")
+    p.add_argument("--curves", default="paper", choices=("paper", "opensim"))
+    p.add_argument("--min-activation", type=float, default=0.01, help="lower activation bound")
+    p.add_argument("--out", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="do not show IPOPT's progress")
+
+
+def _solver_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--formulation", type=int, default=3, choices=(1, 2, 3, 4))
+    p.add_argument("--guess", default="arbitrary", choices=("arbitrary", "hot"))
+    p.add_argument("--transcription", default="lgr", choices=("lgr", "trapezoidal"))
+    p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
+    p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
+    p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
 
 
 def _common(p: argparse.ArgumentParser, loads: bool = False) -> None:
@@ -165,11 +287,22 @@ def build_parser() -> argparse.ArgumentParser:
     _flags(p)
     p.set_defaults(run=_cmd_id)
 
-    p = sub.add_parser("run", help="run an example end to end from the shared data")
-    p.add_argument("--example", required=True, help="gait10dof18musc or gait2392")
-    p.add_argument("--out", help="output folder (default: out/<example>)")
+    p = sub.add_parser("solve", help="solve the muscle redundancy problem")
+    _ocp_args(p, example=False)
+    _solver_args(p)
     _flags(p)
-    p.set_defaults(run=_cmd_run)
+    p.set_defaults(run=_cmd_solve, example=None)
+
+    p = sub.add_parser("static", help="static optimization (rigid tendon)")
+    _ocp_args(p, example=False)
+    _flags(p)
+    p.set_defaults(run=_cmd_static, example=None)
+
+    p = sub.add_parser("run", help="solve an example end to end from the shared data")
+    _ocp_args(p, example=True)
+    _solver_args(p)
+    _flags(p)
+    p.set_defaults(run=_cmd_solve)
 
     p = sub.add_parser("fk", help="body origins and rotations in ground")
     _common(p)
@@ -196,6 +329,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise
             print(f"mrsolve {a.command}: error: {e}", file=sys.stderr)
             return 2
+        except _UsageError as e:
+            parser.error(str(e))
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             return 130

@@ -33,6 +33,8 @@ class SolverOptions:
         linear_solver: ``mumps`` (bundled) or another IPOPT linear solver
             available in the CasADi build (e.g. ``ma57``, ``spral``).
         verbose: Print IPOPT's iterations.
+        expand: Expand the NLP to one SX graph (slower to build, faster
+            iterations).
         extra: More IPOPT options by name.
     """
 
@@ -40,6 +42,7 @@ class SolverOptions:
     max_iterations: int = 2000
     linear_solver: str = "mumps"
     verbose: bool = True
+    expand: bool = False
     extra: dict = field(default_factory=dict)
 
 
@@ -129,7 +132,11 @@ def _ipopt(options: SolverOptions) -> dict:
         "mu_strategy": "adaptive",
     }
     ipopt.update(options.extra)
-    return {"expand": True, "ipopt": ipopt, "print_time": False}
+    # Expanding the mapped per-instant function to one SX graph makes IPOPT's
+    # iterations ~2x faster but building the exact Hessian ~7x slower (9
+    # muscles, 100 LGR intervals: 4.7 s vs 0.7 s to build, 1.0 s vs 2.4 s to
+    # solve), so the MX graph of mapped SX functions is kept.
+    return {"expand": options.expand, "ipopt": ipopt, "print_time": False}
 
 
 def solve(
