@@ -54,8 +54,10 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import io
+import os
 import pstats
 import sys
 import tempfile
@@ -153,6 +155,45 @@ def _import_opensim():
     return opensim
 
 
+def _state_slots(state, coords, speeds: bool) -> list[int]:
+    """Index in the state's q (or u) of each coordinate's value (or speed),
+    found by changing one at a time."""
+    get = state.getU if speeds else state.getQ
+    slots = []
+    for c in coords:
+        before = np.array([get().get(i) for i in range(get().size())])
+        old = c.getSpeedValue(state) if speeds else c.getValue(state)
+        for value in (old + 0.125, old):
+            if speeds:
+                c.setSpeedValue(state, value)
+            else:
+                c.setValue(state, value, False)
+            if value != old:
+                changed = np.flatnonzero(
+                    np.array([get().get(i) for i in range(get().size())]) != before
+                )
+        if changed.size != 1:
+            raise RuntimeError(f"coordinate {c.getName()} moves {changed.size} state slots")
+        slots.append(int(changed[0]))
+    return slots
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Send the process's standard output (file descriptor 1, where OpenSim's
+    C++ code prints) to /dev/null for the duration."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def time_opensim(osim, data: Path, mr: dict[str, Any], repeats: int) -> dict[str, Any]:
     """OpenSim's timings [s] and results, on mrsolve's frames and inputs."""
     r: dict[str, Any] = {}
@@ -198,9 +239,13 @@ def time_opensim(osim, data: Path, mr: dict[str, Any], repeats: int) -> dict[str
     ext.setDataFileName(str((data / LOADS).parent / ext.getDataFileName().strip()))
     id_model.addModelComponent(ext)
     id_state = id_model.initSystem()
+    id_coords = [id_model.getCoordinateSet().get(n) for n in names]
+    q_slot = _state_slots(id_state, id_coords, speeds=False)
+    u_slot = _state_slots(id_state, id_coords, speeds=True)
+    if q_slot != u_slot:
+        raise RuntimeError("OpenSim's q and u orders differ; the benchmark assumes qdot = u")
+    q_order = [names[k] for k in np.argsort(q_slot)]  # coordinate of each q slot
     motion_storage = osim.Storage(str(data / MOTION))
-    id_cset = id_model.getCoordinateSet()
-    id_names = [id_cset.get(i).getName() for i in range(id_cset.getSize())]
     frame_times = mr["tau"].times
     solver = osim.InverseDynamicsSolver(id_model)
 
@@ -210,17 +255,16 @@ def time_opensim(osim, data: Path, mr: dict[str, Any], repeats: int) -> dict[str
         sto.lowpassIIR(ID_CUTOFF)
         id_model.getSimbodyEngine().convertDegreesToRadians(sto)
         splines = osim.GCVSplineSet(5, sto)
-        functions = osim.FunctionSet()
-        for name in id_names:
+        functions = osim.FunctionSet()  # in the state's q order, as the tool orders them
+        for name in q_order:
             functions.cloneAndAppend(splines.get(name))
-        out = np.zeros((frame_times.size, len(id_names)))
+        out = np.zeros((frame_times.size, len(names)))
         for t, time_s in enumerate(frame_times):
-            tau = solver.solve(id_state, functions, float(time_s))
-            out[t] = [tau.get(k) for k in range(tau.size())]
+            tau = solver.solve(id_state, functions, float(time_s))  # u order
+            out[t] = [tau.get(k) for k in u_slot]
         return out
 
-    r["id"], tau = best_of(inverse_dynamics, repeats)
-    r["tau"] = tau[:, [id_names.index(n) for n in names]]
+    r["id"], r["tau"] = best_of(inverse_dynamics, repeats)
 
     # End to end: the InverseDynamicsTool from files to its output file.
     with tempfile.TemporaryDirectory() as tmp:
@@ -239,7 +283,9 @@ def time_opensim(osim, data: Path, mr: dict[str, Any], repeats: int) -> dict[str
             tool.setExcludedForces(excluded)
             tool.setResultsDir(tmp)
             tool.setOutputGenForceFileName("inverse_dynamics.sto")
-            if not tool.run():
+            with _quiet_stdout():  # the tool prints the model summary
+                ok = tool.run()
+            if not ok:
                 raise RuntimeError("InverseDynamicsTool.run() failed")
 
         r["id_end_to_end"], _ = best_of(tool_run, repeats)

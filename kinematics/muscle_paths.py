@@ -153,41 +153,70 @@ def path_geometry(
     table = _path_table(skel, sel)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q)
     n, nc, nm = q.shape[0], skel.n_coordinates, len(sel)
-    npts = table.muscle.size
+    npts, nb = table.muscle.size, fk.rotations.shape[1]
     length = np.zeros((n, nm))
     dldq = np.zeros((n, nm, nc))
-    for t in range(n):
-        local = table.location.copy()
-        dlocal = np.zeros((npts, 3, nc))  # d(location in body)/dq, moving points
-        for idx, p, ci in table.moving:
-            for ax in range(3):
-                if ci[ax] is None:
-                    local[idx, ax] = p.functions[ax].value(0.0)
-                    continue
-                x = q[t, ci[ax]]
-                local[idx, ax] = p.functions[ax].value(x)
-                dlocal[idx, ax, ci[ax]] = p.functions[ax].derivative(x, 1)
-        active = np.ones(npts, dtype=bool)
-        for idx, c, lo, hi in table.conditional:
-            active[idx] = lo - CONDITIONAL_TOLERANCE <= q[t, c] <= hi + CONDITIONAL_TOLERANCE
-        r = fk.rotations[t, table.body]  # (P, 3, 3)
-        o = fk.origins[t, table.body]  # (P, 3)
-        x = np.einsum("pij,pj->pi", r, local) + o
-        jb = fk.jacobians[t, table.body]  # (P, 6, nc)
-        arm = x - o
-        # dx/dq = J_v + w x (x - o) = J_v - [x - o]_x J_w, plus R dlocal/dq.
-        jx = jb[:, :3] + np.cross(jb[:, 3:].transpose(0, 2, 1), arm[:, None, :]).transpose(0, 2, 1)
-        jx += np.einsum("pij,pjc->pic", r, dlocal)
-        ids = np.flatnonzero(active)
-        a, b = ids[:-1], ids[1:]
-        keep = table.muscle[a] == table.muscle[b]
-        a, b = a[keep], b[keep]
-        d = x[b] - x[a]
-        seg = np.linalg.norm(d, axis=1)
-        e = d / np.where(seg > 0, seg, 1.0)[:, None]
-        dseg = np.einsum("si,sic->sc", e, jx[b] - jx[a])
-        np.add.at(length[t], table.muscle[a], seg)
-        np.add.at(dldq[t], table.muscle[a], dseg)
+    # Point locations in their bodies, all frames at once (n, P, 3); moving
+    # points' location functions and derivatives (n, M, 3, nc).
+    local = np.broadcast_to(table.location, (n, npts, 3)).copy()
+    moving = np.array([idx for idx, _, _ in table.moving], dtype=int)
+    moving_slot = np.full(npts, -1)
+    moving_slot[moving] = np.arange(moving.size)
+    dlocal = np.zeros((n, moving.size, 3, nc))
+    for k, (idx, p, ci) in enumerate(table.moving):
+        for ax in range(3):
+            if ci[ax] is None:
+                local[:, idx, ax] = p.functions[ax].value(0.0)
+                continue
+            xc = q[:, ci[ax]]
+            local[:, idx, ax] = p.functions[ax].value(xc)
+            dlocal[:, k, ax, ci[ax]] = p.functions[ax].derivative(xc, 1)
+    rot = fk.rotations[:n, table.body]  # (n, P, 3, 3)
+    org = fk.origins[:n, table.body]  # (n, P, 3)
+    x = np.einsum("tpij,tpj->tpi", rot, local) + org  # in ground [m]
+    arm = x - org  # from the body origin [m]
+    jac = fk.jacobians[:n].reshape(n, nb * 6, nc)  # per body: linear, then angular rows
+    # Points taking part, per frame; frames with the same pattern share segments.
+    active = np.ones((n, npts), dtype=bool)
+    for idx, c, lo, hi in table.conditional:
+        active[:, idx] = (lo - CONDITIONAL_TOLERANCE <= q[:, c]) & (
+            q[:, c] <= hi + CONDITIONAL_TOLERANCE
+        )
+    patterns, group = np.unique(active, axis=0, return_inverse=True)
+    group = np.reshape(group, -1)
+    for g, pattern in enumerate(patterns):
+        frames = np.flatnonzero(group == g)
+        pts = np.flatnonzero(pattern)  # active points, muscle after muscle
+        keep = np.flatnonzero(table.muscle[pts[:-1]] == table.muscle[pts[1:]])
+        pa, pb = pts[keep], pts[keep + 1]  # segment ends
+        if pa.size == 0:
+            continue
+        ft = frames[:, None]
+        d = x[ft, pb] - x[ft, pa]  # (nf, S, 3)
+        seg = np.linalg.norm(d, axis=-1)
+        e = d / np.where(seg > 0, seg, 1.0)[..., None]
+        seg_muscle = table.muscle[pa]
+        first = np.flatnonzero(np.r_[True, seg_muscle[1:] != seg_muscle[:-1]])
+        length[ft, seg_muscle[first]] = np.add.reduceat(seg, first, axis=1)
+        # dl/dq = sum over segment ends of +-e . dx/dq, and for a point on a
+        # body with Jacobian (J_v, J_w) at its origin,
+        # e . (J_v + J_w x arm) = [e, arm x e] . [J_v; J_w]: a unit wrench per
+        # end, summed per muscle and body, times the body Jacobians.
+        ends = np.r_[pb, pa]
+        pull = np.concatenate([e, -e], axis=1)  # (nf, 2S, 3)
+        wrench = np.concatenate([pull, np.cross(arm[ft, ends], pull)], axis=2)
+        key = np.r_[seg_muscle, seg_muscle] * nb + table.body[ends]
+        order = np.argsort(key, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(key[order]) != 0])
+        w = np.zeros((frames.size, nm * nb, 6))
+        w[:, key[order][starts]] = np.add.reduceat(wrench[:, order], starts, axis=1)
+        dldq[frames] = np.matmul(w.reshape(frames.size, nm, nb * 6), jac[frames])
+        # Moving points add e . R dlocal/dq.
+        mov = np.flatnonzero(moving_slot[ends] >= 0)
+        if mov.size:
+            rte = np.einsum("tmji,tmj->tmi", rot[ft, ends[mov]], pull[:, mov])
+            extra = np.einsum("tmi,tmic->tmc", rte, dlocal[ft, moving_slot[ends[mov]]])
+            np.add.at(dldq, (ft, np.r_[seg_muscle, seg_muscle][mov][None, :]), extra)
     velocity = None
     if qd is not None:
         velocity = np.einsum("nmc,nc->nm", dldq, np.atleast_2d(qd))

@@ -209,7 +209,9 @@ def passive_force_length(lM: Value, curves: CurveSet = PAPER) -> Value:
 
     With ``z = exp(kpe (passive_zero_length - 1) / e0)``,
     ``f_pas = (exp(kpe (lM~ - 1) / e0) - z) / (exp(kpe) - z)``; the paper's
-    passive_zero_length = 1 gives z = 1 and eq. S3 as printed.
+    passive_zero_length = 1 gives z = 1 and eq. S3 as printed. Below
+    passive_zero_length the curve is negative, down to -z / (exp(kpe) - z)
+    (-0.019 for the paper's constants).
     """
     c = curves
     zero = math.exp(c.kpe * (c.passive_zero_length - 1.0) / c.e0)

@@ -33,6 +33,8 @@ class Solution:
         iterations: IPOPT iterations.
         build_seconds: Building the NLP and the solver [s].
         solve_seconds: IPOPT's wall time [s].
+        guess: Name of the initial guess (``arbitrary``, ``hot``, ``warm
+            start`` for a given NLP vector), for the summary.
     """
 
     transcribed: object
@@ -44,9 +46,12 @@ class Solution:
     iterations: int
     build_seconds: float
     solve_seconds: float
+    guess: str | None = None
 
     @staticmethod
-    def from_nlp(t, res, stats, build: float, seconds: float) -> Solution:
+    def from_nlp(
+        t, res, stats, build: float, seconds: float, guess: str | None = None
+    ) -> Solution:
         return Solution(
             t,
             np.asarray(res["x"]).ravel(),
@@ -57,6 +62,7 @@ class Solution:
             int(stats.get("iter_count", -1)),
             build,
             seconds,
+            guess,
         )
 
     @property
@@ -156,7 +162,7 @@ class Solution:
             "transcription": tr.name,
             "degree": getattr(tr, "degree", None),
             "intervals": tr.intervals,
-            "guess": getattr(self, "guess_name", None),
+            "guess": self.guess,
             "converged": self.converged,
             "ipopt_status": self.status,
             "iterations": self.iterations,

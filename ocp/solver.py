@@ -183,4 +183,5 @@ def solve(
     res = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
     seconds = time.perf_counter() - started
     stats = solver.stats()
-    return Solution.from_nlp(t, res, stats, build, seconds)
+    name = guess if isinstance(guess, str) else "warm start"
+    return Solution.from_nlp(t, res, stats, build, seconds, name)
