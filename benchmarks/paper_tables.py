@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.ocp.examples import example
 from mrsolve.ocp.problem import Bounds, build_problem

@@ -131,6 +131,11 @@ def _path_table(skel: Skeleton, muscles) -> _PathTable:
     )
 
 
+# Frames processed together by path_geometry (bounds its memory to a few
+# tens of MB whatever the length of the motion).
+_CHUNK_FRAMES = 128
+
+
 def path_geometry(
     skel: Skeleton,
     q: np.ndarray,
@@ -153,17 +158,39 @@ def path_geometry(
     table = _path_table(skel, sel)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q)
     n, nc, nm = q.shape[0], skel.n_coordinates, len(sel)
-    npts, nb = table.muscle.size, fk.rotations.shape[1]
     length = np.zeros((n, nm))
     dldq = np.zeros((n, nm, nc))
-    # Point locations in their bodies, all frames at once (n, P, 3); moving
-    # points' location functions and derivatives (n, M, 3, nc).
+    for t0 in range(0, n, _CHUNK_FRAMES):
+        frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
+        _path_chunk(table, fk, q, frames, nm, length[frames], dldq[frames])
+    velocity = None
+    if qd is not None:
+        velocity = np.einsum("nmc,nc->nm", dldq, np.atleast_2d(qd))
+    return PathGeometry(length, -dldq, velocity)
+
+
+def _path_chunk(
+    table: _PathTable,
+    fk: FrameKinematics,
+    q_all: np.ndarray,
+    frames: slice,
+    nm: int,
+    length: np.ndarray,
+    dldq: np.ndarray,
+) -> None:
+    """Fill `length` (n, nm) [m] and `dldq` (n, nm, nc) for the `frames` of
+    `q_all`, all frames at once (they are views of the caller's arrays, zero
+    on entry)."""
+    q = q_all[frames]
+    n, nc = q.shape
+    npts, nb = table.muscle.size, fk.rotations.shape[1]
+    # Point locations in their bodies (n, P, 3); the moving points' location
+    # functions and their derivatives (n, M, 3, nc).
     local = np.broadcast_to(table.location, (n, npts, 3)).copy()
-    moving = np.array([idx for idx, _, _ in table.moving], dtype=int)
     moving_slot = np.full(npts, -1)
-    moving_slot[moving] = np.arange(moving.size)
-    dlocal = np.zeros((n, moving.size, 3, nc))
+    dlocal = np.zeros((n, len(table.moving), 3, nc))
     for k, (idx, p, ci) in enumerate(table.moving):
+        moving_slot[idx] = k
         for ax in range(3):
             if ci[ax] is None:
                 local[:, idx, ax] = p.functions[ax].value(0.0)
@@ -171,11 +198,11 @@ def path_geometry(
             xc = q[:, ci[ax]]
             local[:, idx, ax] = p.functions[ax].value(xc)
             dlocal[:, k, ax, ci[ax]] = p.functions[ax].derivative(xc, 1)
-    rot = fk.rotations[:n, table.body]  # (n, P, 3, 3)
-    org = fk.origins[:n, table.body]  # (n, P, 3)
+    rot = fk.rotations[frames][:, table.body]  # (n, P, 3, 3)
+    org = fk.origins[frames][:, table.body]  # (n, P, 3)
     x = np.einsum("tpij,tpj->tpi", rot, local) + org  # in ground [m]
     arm = x - org  # from the body origin [m]
-    jac = fk.jacobians[:n].reshape(n, nb * 6, nc)  # per body: linear, then angular rows
+    jac = fk.jacobians[frames].reshape(n, nb * 6, nc)  # per body: linear, angular rows
     # Points taking part, per frame; frames with the same pattern share segments.
     active = np.ones((n, npts), dtype=bool)
     for idx, c, lo, hi in table.conditional:
@@ -185,39 +212,36 @@ def path_geometry(
     patterns, group = np.unique(active, axis=0, return_inverse=True)
     group = np.reshape(group, -1)
     for g, pattern in enumerate(patterns):
-        frames = np.flatnonzero(group == g)
         pts = np.flatnonzero(pattern)  # active points, muscle after muscle
         keep = np.flatnonzero(table.muscle[pts[:-1]] == table.muscle[pts[1:]])
         pa, pb = pts[keep], pts[keep + 1]  # segment ends
         if pa.size == 0:
             continue
-        ft = frames[:, None]
+        fr = np.flatnonzero(group == g)
+        ft = fr[:, None]
         d = x[ft, pb] - x[ft, pa]  # (nf, S, 3)
         seg = np.linalg.norm(d, axis=-1)
         e = d / np.where(seg > 0, seg, 1.0)[..., None]
-        seg_muscle = table.muscle[pa]
+        seg_muscle = table.muscle[pa]  # non-decreasing
         first = np.flatnonzero(np.r_[True, seg_muscle[1:] != seg_muscle[:-1]])
         length[ft, seg_muscle[first]] = np.add.reduceat(seg, first, axis=1)
-        # dl/dq = sum over segment ends of +-e . dx/dq, and for a point on a
-        # body with Jacobian (J_v, J_w) at its origin,
-        # e . (J_v + J_w x arm) = [e, arm x e] . [J_v; J_w]: a unit wrench per
-        # end, summed per muscle and body, times the body Jacobians.
+        # dl/dq sums +-e . dx/dq over the segment ends. For a point on a body
+        # whose Jacobian at its origin is (J_v, J_w), e . (J_v + J_w x arm) =
+        # [e, arm x e] . [J_v; J_w]: one unit wrench per end, summed per
+        # (muscle, body), times the body Jacobians.
         ends = np.r_[pb, pa]
+        end_muscle = np.r_[seg_muscle, seg_muscle]
         pull = np.concatenate([e, -e], axis=1)  # (nf, 2S, 3)
         wrench = np.concatenate([pull, np.cross(arm[ft, ends], pull)], axis=2)
-        key = np.r_[seg_muscle, seg_muscle] * nb + table.body[ends]
+        key = end_muscle * nb + table.body[ends]
         order = np.argsort(key, kind="stable")
         starts = np.flatnonzero(np.r_[True, np.diff(key[order]) != 0])
-        w = np.zeros((frames.size, nm * nb, 6))
+        w = np.zeros((fr.size, nm * nb, 6))
         w[:, key[order][starts]] = np.add.reduceat(wrench[:, order], starts, axis=1)
-        dldq[frames] = np.matmul(w.reshape(frames.size, nm, nb * 6), jac[frames])
-        # Moving points add e . R dlocal/dq.
+        dldq[fr] = np.matmul(w.reshape(fr.size, nm, nb * 6), jac[fr])
+        # A moving point adds e . R dlocal/dq.
         mov = np.flatnonzero(moving_slot[ends] >= 0)
         if mov.size:
             rte = np.einsum("tmji,tmj->tmi", rot[ft, ends[mov]], pull[:, mov])
             extra = np.einsum("tmi,tmic->tmc", rte, dlocal[ft, moving_slot[ends[mov]]])
-            np.add.at(dldq, (ft, np.r_[seg_muscle, seg_muscle][mov][None, :]), extra)
-    velocity = None
-    if qd is not None:
-        velocity = np.einsum("nmc,nc->nm", dldq, np.atleast_2d(qd))
-    return PathGeometry(length, -dldq, velocity)
+            np.add.at(dldq, (ft, end_muscle[mov][None, :]), extra)

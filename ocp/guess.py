@@ -26,7 +26,7 @@ def _clip_rows(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 def initial_guess(t, name: str) -> np.ndarray:
     """The NLP start vector of transcribed problem `t` for guess `name`."""
     p, form = t.problem, t.form
-    m, k = p.n_muscles, p.n_coordinates
+    m = p.n_muscles
     nx, ns = t.x_shape
     nu, nc = t.u_shape
     tendon = form.contraction_state == "tendon_force"

@@ -1,9 +1,9 @@
 """Direct collocation of a :class:`MuscleRedundancyProblem` and its solution
 with IPOPT (exact first and second derivatives from CasADi).
 
-The per-instant function of the formulation is mapped over all control
-points and expanded to SX, so the NLP has the sparse, banded structure of
-collocation; IPOPT solves it with MUMPS unless told otherwise.
+The per-instant function of the formulation (SX) is mapped over all
+control points inside an MX graph, so the NLP has the sparse, banded
+structure of collocation; IPOPT solves it with MUMPS unless told otherwise.
 """
 
 from __future__ import annotations

@@ -114,14 +114,12 @@ class LegendreGaussRadau(Transcription):
     def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
         c, _ = self._matrices()
         d, n = self.degree, self.intervals
-        nx = x.shape[0]
         # States of interval k are columns k*d .. k*d + d; reshape so that all
         # intervals are handled by one matrix product.
         cols = [x[:, k * d : k * d + d + 1] for k in range(n)]
         stacked = ca.vertcat(*cols)  # (n*nx, d+1)
         deriv = ca.mtimes(stacked, ca.DM(c[:, 1:])) / h  # (n*nx, d)
         xd = ca.vertcat(*[xdot[:, k * d : (k + 1) * d] for k in range(n)])
-        del nx
         return deriv - xd
 
     def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
