@@ -40,15 +40,20 @@ run times OpenSim 4 on the same inputs:
   versus ``load_motion`` + ``inverse_dynamics_table`` from the files.
 
 and prints the ratio OpenSim time / mrsolve time, and the largest
-differences between the two programs' results (the same quantities, so they
-agree to round-off and OpenSim's finite-difference-free moment arm solver).
+differences between the two programs' results (the same quantities: they
+agree to round-off).
 
 ``--profile`` also prints a cProfile of mrsolve's geometry.
+``--muscle-paths FILE`` times another implementation of
+:func:`~mrsolve.kinematics.muscle_paths.path_geometry` (a copy of
+``kinematics/muscle_paths.py``, e.g. the one before a change) in place of
+the installed one, for before/after figures; the results of both are then
+compared.
 
 Usage::
 
     python benchmarks/kinematics_speed.py [--repeats 5] [--opensim-repeats 1]
-        [--no-opensim] [--profile] [--data DIR]
+        [--no-opensim] [--profile] [--data DIR] [--muscle-paths FILE]
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import importlib.util
 import io
 import os
 import pstats
@@ -148,7 +154,8 @@ def profile_geometry(motion: Motion, n: int = 3, top: int = 15) -> str:
 def _import_opensim():
     try:
         import opensim
-    except ImportError:
+    except ImportError as exc:
+        print(f"OpenSim not timed: cannot import opensim ({exc})")
         return None
     opensim.Logger.setLevelString("error")
     opensim.Logger.removeFileSink()  # no opensim.log in the working folder
@@ -158,20 +165,24 @@ def _import_opensim():
 def _state_slots(state, coords, speeds: bool) -> list[int]:
     """Index in the state's q (or u) of each coordinate's value (or speed),
     found by changing one at a time."""
-    get = state.getU if speeds else state.getQ
+
+    def values() -> np.ndarray:
+        v = state.getU() if speeds else state.getQ()
+        return np.array([v.get(i) for i in range(v.size())])
+
+    def set_value(c, value: float) -> None:
+        if speeds:
+            c.setSpeedValue(state, value)
+        else:
+            c.setValue(state, value, False)
+
     slots = []
     for c in coords:
-        before = np.array([get().get(i) for i in range(get().size())])
+        before = values()
         old = c.getSpeedValue(state) if speeds else c.getValue(state)
-        for value in (old + 0.125, old):
-            if speeds:
-                c.setSpeedValue(state, value)
-            else:
-                c.setValue(state, value, False)
-            if value != old:
-                changed = np.flatnonzero(
-                    np.array([get().get(i) for i in range(get().size())]) != before
-                )
+        set_value(c, old + 0.125)
+        changed = np.flatnonzero(values() != before)
+        set_value(c, old)
         if changed.size != 1:
             raise RuntimeError(f"coordinate {c.getName()} moves {changed.size} state slots")
         slots.append(int(changed[0]))
@@ -339,6 +350,19 @@ def report(mr: dict[str, Any], os_: dict[str, Any] | None) -> str:
     return "\n".join(lines)
 
 
+def _load_module(path: Path):
+    """Import a copy of muscle_paths.py as a submodule of mrsolve.kinematics
+    (so that its relative imports resolve)."""
+    name = f"mrsolve.kinematics._timed_{path.stem}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"{path}: not a Python module")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="mrsolve runs per figure")
@@ -348,11 +372,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-opensim", action="store_true", help="time mrsolve only")
     parser.add_argument("--profile", action="store_true", help="cProfile mrsolve's geometry")
     parser.add_argument("--data", type=Path, default=None, help="shared data folder")
+    parser.add_argument(
+        "--muscle-paths",
+        type=Path,
+        default=None,
+        help="a copy of kinematics/muscle_paths.py whose path_geometry to time instead",
+    )
     args = parser.parse_args(argv)
     data = args.data or data_dir()
     warnings.simplefilter("ignore")
 
-    mr = time_mrsolve(data, args.repeats)
+    if args.muscle_paths is not None:
+        alternative = _load_module(args.muscle_paths)
+        reference = time_mrsolve(data, 1)["geo"]
+        with mock.patch.object(pipeline, "path_geometry", alternative.path_geometry):
+            mr = time_mrsolve(data, args.repeats)
+        diff = max(
+            float(np.abs(getattr(mr["geo"], k) - getattr(reference, k)).max())
+            for k in ("length", "velocity", "moment_arm")
+        )
+        print(
+            f"path_geometry from {args.muscle_paths}; max |difference| from the installed "
+            f"one's results: {diff:.3g}"
+        )
+    else:
+        mr = time_mrsolve(data, args.repeats)
     osim = None if args.no_opensim else _import_opensim()
     os_ = time_opensim(osim, data, mr, args.opensim_repeats) if osim is not None else None
     print(

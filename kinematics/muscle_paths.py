@@ -11,6 +11,15 @@ its location functions. The moment arm is OpenSim's ``r = -dl_MT/dq``, and
 coordinate lies within its range widened by :data:`CONDITIONAL_TOLERANCE`
 at both ends (bounds included), as OpenSim's
 ``ConditionalPathPoint::isActive`` decides.
+
+:func:`path_geometry` works on many frames at once (chunks of
+``_CHUNK_FRAMES``): moving points' location functions are evaluated for all
+frames in one call each, and frames whose conditional points are in the same
+state share one set of segments. It never forms point Jacobians: with the
+body Jacobian ``(J_v, J_w)`` at the body origin ``o``,
+``e . dx/dq = [e, (x - o) x e] . [J_v; J_w]``, so each segment end
+contributes a unit wrench; the wrenches are summed per muscle and body and
+multiplied by the body Jacobians (one small matrix product per frame).
 """
 
 from __future__ import annotations
@@ -127,7 +136,11 @@ def _path_table(skel: Skeleton, muscles) -> _PathTable:
                 ci = tuple(None if c is None else coords.index(c) for c in p.coordinates)
                 mov.append((idx, p, ci))
     return _PathTable(
-        np.array(mi), np.array(bi), np.array(loc, dtype=float).reshape(-1, 3), cond, mov
+        np.array(mi, dtype=int),
+        np.array(bi, dtype=int),
+        np.array(loc, dtype=float).reshape(-1, 3),
+        cond,
+        mov,
     )
 
 
