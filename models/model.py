@@ -8,6 +8,7 @@ kilograms, newtons, seconds, radians.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -34,6 +35,23 @@ def rotation_body_xyz(angles) -> np.ndarray:
     ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
     rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
     return rx @ ry @ rz
+
+
+def breadth_first(joints, root: str = "ground") -> tuple[list[str], list]:
+    """Body names and joints in tree order from `root`: breadth first, in the
+    given order within a level (the order of OpenSim's mobilized bodies and
+    of its inverse dynamics columns)."""
+    by_parent: dict[str, list] = {}
+    for j in joints:
+        by_parent.setdefault(j.parent, []).append(j)
+    order, ordered = [root], []
+    queue = deque([root])
+    while queue:
+        for j in by_parent.get(queue.popleft(), []):
+            ordered.append(j)
+            order.append(j.child)
+            queue.append(j.child)
+    return order, ordered
 
 
 @dataclass(frozen=True, eq=False)

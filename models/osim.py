@@ -12,7 +12,6 @@ from __future__ import annotations
 import posixpath
 import warnings
 import xml.etree.ElementTree as ET
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +31,7 @@ from .model import (
     PathPoint,
     Transform,
     TransformAxis,
+    breadth_first,
     frozen_array,
 )
 
@@ -215,22 +215,14 @@ class _Reader:
         """Bodies and joints breadth first from ground, file order within a
         level: the order of OpenSim's mobilized bodies (and of its inverse
         dynamics output columns)."""
-        by_parent: dict[str, list[Joint]] = {}
         for j in joints:
             if j.parent not in bodies:
                 raise self.err(None, f"joint {j.name!r} names parent {j.parent!r}, no such body")
-            by_parent.setdefault(j.parent, []).append(j)
         children = [j.child for j in joints]
         for name in set(children):
             if children.count(name) > 1:
                 raise self.err(None, f"body {name!r} is the child of more than one joint (a loop)")
-        order, ordered_joints = ["ground"], []
-        queue = deque(["ground"])
-        while queue:
-            for j in by_parent.get(queue.popleft(), []):
-                ordered_joints.append(j)
-                order.append(j.child)
-                queue.append(j.child)
+        order, ordered_joints = breadth_first(joints)
         unreached = [b for b in bodies if b not in order]
         if unreached:
             raise self.err(

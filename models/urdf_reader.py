@@ -41,7 +41,6 @@ of two joints, links not connected to the root).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +55,7 @@ from .model import (
     Model,
     Transform,
     TransformAxis,
+    breadth_first,
     frozen_array,
 )
 
@@ -361,16 +361,7 @@ class _Reader:
                 f"ground_{root}", "WeldJoint", "ground", root, Transform(), Transform(), (), ()
             )
             all_joints.insert(0, weld)
-        by_parent: dict[str, list[Joint]] = {}
-        for jt in all_joints:
-            by_parent.setdefault(jt.parent, []).append(jt)
-        order, ordered = ["ground"], []
-        queue = deque(["ground"])
-        while queue:
-            for jt in by_parent.get(queue.popleft(), []):
-                ordered.append(jt)
-                order.append(jt.child)
-                queue.append(jt.child)
+        order, ordered = breadth_first(all_joints)
         unreached = [b for b in bodies if b not in order]
         if unreached:
             raise self.err(

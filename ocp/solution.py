@@ -86,16 +86,18 @@ class Solution:
     def _mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Times [s], state indices and control indices of the reported mesh
         points. A mesh point without a control of its own (the initial one in
-        Radau collocation) takes the next control point's."""
+        Radau collocation) is left out: neither its controls nor the moment
+        balance (eq. 11) are defined there, only its states. With the
+        solved window extending the reported one (the default), it lies
+        outside the reported window anyway."""
         t = self.transcribed
         p = self.problem
         si = t.transcription.mesh_state_index()
-        times = t.state_times[si]
-        keep = (times >= p.t0 - 1e-9) & (times <= p.t1 + 1e-9)
-        si = si[keep]
         csi = t.transcription.control_state_index()
-        ci = np.searchsorted(csi, si)
-        return times[keep], si, np.minimum(ci, csi.size - 1)
+        times = t.state_times[si]
+        keep = (times >= p.t0 - 1e-9) & (times <= p.t1 + 1e-9) & np.isin(si, csi)
+        si = si[keep]
+        return times[keep], si, np.searchsorted(csi, si)
 
     @property
     def times(self) -> np.ndarray:

@@ -129,8 +129,12 @@ def _ipopt(options: SolverOptions) -> dict:
         "linear_solver": options.linear_solver,
         "print_level": 5 if options.verbose else 0,
         "nlp_scaling_method": "gradient-based",
-        "mu_strategy": "adaptive",
     }
+    if options.linear_solver == "mumps":
+        # METIS ordering: 3x faster factorizations than MUMPS's automatic
+        # choice on gait2392 (43 muscles, 30 intervals, 20 iterations:
+        # 2.95 s against 9.45 s; AMD 3.6 s, SPRAL 29 s).
+        ipopt["mumps_pivot_order"] = 5
     ipopt.update(options.extra)
     # Expanding the mapped per-instant function to one SX graph makes IPOPT's
     # iterations ~2x faster but building the exact Hessian ~7x slower (9

@@ -321,6 +321,28 @@ def test_moment_balance_at_mesh_points(solved, number):
     assert np.abs(sol.reserves).max() < 0.01 * np.abs(data.torque).max()
 
 
+def test_no_extension_reports_only_collocated_mesh_points(motion, ex):
+    """Without the extension the solved window starts at t0, where Radau
+    collocation has states but no controls and imposes no moment balance
+    (the free initial state is off by ~90 N m there). That mesh point is not
+    reported; every reported row balances."""
+    frames = motion.table.times
+    t0, t1 = frames[frames >= ex.t0][0], frames[frames <= ex.t1][-1]
+    p = build_problem(motion, ex.coordinates, t0, t1, loads=ex.path("loads"), extend_frames=0)
+    assert p.solve_t0 == t0
+    sol = solve(p, intervals=CLI_INTERVALS, options=SolverOptions(verbose=False))
+    assert sol.converged
+    h = (p.solve_t1 - p.solve_t0) / CLI_INTERVALS
+    assert sol.times[0] == pytest.approx(t0 + h)
+    assert sol.times[-1] == pytest.approx(t1)
+    assert sol.times.size == CLI_INTERVALS
+    data = p.data.sample(sol.times)
+    residual = (
+        np.einsum("nmk,nm->nk", data.moment_arm, sol.tendon_forces) + sol.reserves - data.torque
+    )
+    assert np.abs(residual).max() < BALANCE_TOL
+
+
 @pytest.mark.parametrize("number", [1, 3, 4])
 def test_activation_dynamics_on_the_grid(solved, number):
     """The activation states interpolated on each interval (a polynomial
@@ -352,7 +374,7 @@ def test_formulation_2_from_the_arbitrary_guess(problem, solved, record_property
     """The paper's formulation 2 did not converge from the arbitrary guess.
     Recorded, not required: the outcome is an xfail with IPOPT's status, or,
     should it converge, it must agree with formulation 4 (the same state
-    bounds)."""
+    bounds; F4's bound on u_v is not active)."""
     sol = solve(
         problem,
         formulation_number=2,
@@ -367,7 +389,7 @@ def test_formulation_2_from_the_arbitrary_guess(problem, solved, record_property
             f"formulation 2, arbitrary guess: {sol.status} after {sol.iterations} iterations "
             "(the paper's finding: it does not converge)"
         )
-    assert _rms(sol.excitations, solved(4).excitations) < 1e-3
+    _assert_same_optimum(sol, solved(4))
 
 
 # ---- static optimization ------------------------------------------------------------------
