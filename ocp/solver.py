@@ -140,7 +140,14 @@ def _ipopt(options: SolverOptions) -> dict:
     # iterations ~2x faster but building the exact Hessian ~7x slower (9
     # muscles, 100 LGR intervals: 4.7 s vs 0.7 s to build, 1.0 s vs 2.4 s to
     # solve), so the MX graph of mapped SX functions is kept.
-    return {"expand": options.expand, "ipopt": ipopt, "print_time": False}
+    # IPOPT backtracks from trial points where an exponential overflows;
+    # CasADi's warning for each of them is noise to the user.
+    return {
+        "expand": options.expand,
+        "ipopt": ipopt,
+        "print_time": False,
+        "show_eval_warnings": False,
+    }
 
 
 def solve(

@@ -12,8 +12,10 @@ simple model (gait10dof18musc, one right gait cycle, 0.618 to 1.853 s).
   in tendon force and in fiber length respectively) are compared and their
   difference is explained; the moment balance (eq. 11) holds at the
   reported mesh points; the activations obey activation dynamics (eq. 2)
-  under the excitations; formulation 2 from the arbitrary guess is run and
-  its outcome recorded (the paper's finding is that it fails);
+  under the excitations; without the 5-frame extension the initial Radau
+  mesh point (states only) is not reported; formulation 2 from the
+  arbitrary guess is run and its outcome recorded (the paper's finding is
+  that it fails);
 - static optimization: converges, balances every frame, respects the bounds;
 - result files: :meth:`Solution.write` and the ``run``, ``solve`` (with
   ``--id``) and ``static`` commands, and a bad coordinate on the command
@@ -31,15 +33,18 @@ the reported window (INTERIOR_MARGIN from its ends) and loosely over all of
 it.
 
 Figures observed when these tests were written (50 intervals, IPOPT with
-MUMPS): iterations 103 (F1), 26 (F3), 138 (F4) from the arbitrary guess, 70
-(F3) and 38 (F4) from the hot start; objectives 0.32266 (F1), 0.32234 (F3),
-0.28812 (F4), 0.28816 (F4 hot); max |reserve| 0.46 N m (F1, F3), 0.43 N m
-(F4). Excitation RMS differences, whole reported window / interior: F1 vs
-F3 7.3e-4 / 3.5e-6 (an earlier geometry build gave 3.4e-6 over the whole
-window: F1 then found F3's optimum at the start too), hot vs arbitrary 8e-7
-/ 7e-7 (F3) and 9.2e-5 / 6.4e-6 (F4), F3 vs F4 0.020 / 0.020. Formulation
-2 stops with Restoration_Failed after 345 iterations without a cap, so it
-is capped here.
+MUMPS, monotone barrier update, METIS ordering): iterations 126 (F1), 40
+(F3), 139 (F4) from the arbitrary guess, 53 (F3) and 39 (F4) from the hot
+start; objectives 0.32240 (F1, F3) and 0.28822 (F4); max |reserve| 0.47 N m
+(F1, F3), 0.46 N m (F4, 0.43 in the reported window); moment balance
+residual <= 1e-12 N m. Excitation RMS differences: F1 vs F3 1.4e-7, hot vs
+arbitrary 5e-12 (F3) and 1.1e-8 (F4), F3 vs F4 0.020. Formulation 2 from
+the arbitrary guess: Restoration_Failed after 181 iterations. With IPOPT's
+adaptive barrier update instead (the earlier setting) F1 from the
+arbitrary guess settled at another optimum near t0 (objective 0.32266
+against 0.32234 for F3; excitation RMS 7.3e-4 over the reported window,
+3.5e-6 in its interior), hence the interior/whole-window split above, and
+formulation 2 used up 2000 iterations uncapped (~100 s), hence its cap.
 """
 
 from __future__ import annotations
@@ -82,16 +87,16 @@ INTERVALS = 50
 #: Mesh intervals of the command-line runs (they only check the plumbing).
 CLI_INTERVALS = 30
 #: Formulation 2's iteration budget: more than the slowest converging
-#: formulation needs from the same guess (F4: 160), a fraction of the 345 it
-#: spends before IPOPT's restoration phase gives up.
+#: formulation needs from the same guess (F4: 139 to 160), a tenth of the
+#: 2000 it can use up uncapped (~100 s).
 F2_MAX_ITERATIONS = 200
 
 #: The paper chose w = 1000 so that the reserves stay below 1 N m in walking
-#: (it reports < 0.7 N m); we see 0.46 N m.
+#: (it reports < 0.7 N m); we see 0.47 N m.
 MAX_RESERVE = 1.0  # [N m]
 #: Moment balance (eq. 11) at the solution: an equality constraint that IPOPT
-#: satisfies to round-off once converged (seen: 3e-14 for F3, 2.5e-9 for F4,
-#: whose tendon forces pass through the fiber length); 1e-6 N m as asked.
+#: satisfies to round-off once converged (seen: 3e-14 for F3, 1e-12 to 2.5e-9
+#: for F4, whose tendon forces pass through the fiber length); 1e-6 N m.
 BALANCE_TOL = 1e-6  # [N m]
 #: Collocation of activation dynamics: da/dt reaches ~30 1/s; IPOPT leaves
 #: defects of ~2e-7 1/s (its tol is 1e-6 on the scaled problem).
@@ -104,15 +109,15 @@ BOUND_TOL = 1e-7
 INTERIOR_MARGIN = 0.1
 #: Same NLP optimum reached two ways (formulations 1 and 3, or hot and
 #: arbitrary guesses), in the interior: differences are those of IPOPT's
-#: tolerance 1e-6 (seen: <= 6.4e-6); the paper's "robustness" RMS values
-#: reach 1.2e-4.
+#: tolerance 1e-6 (seen: <= 6.4e-6, 1e-8 with the monotone barrier); the
+#: paper's "robustness" RMS values reach 1.2e-4.
 SAME_OPTIMUM_RMS = 1e-4
 #: The same over the whole reported window, end effects included (seen: up
-#: to 7.3e-4, all of it within 0.1 s of t0; the paper's mesh accuracy is
-#: 2.4e-3).
+#: to 7.3e-4, all of it within 0.1 s of t0, with the adaptive barrier; the
+#: paper's mesh accuracy is 2.4e-3).
 END_EFFECT_RMS = 3e-3
 #: Relative objective difference between two routes to the same optimum: the
-#: end effects above change the cost by up to 1e-3 (seen); 1e-10 when the
+#: end effects above change the cost by up to 1e-3 (seen); < 1e-9 when the
 #: same local optimum is found.
 SAME_OPTIMUM_OBJECTIVE = 3e-3
 #: Formulations 3 and 4 do not share their state bounds (F~T in [0, 5] versus
