@@ -38,6 +38,7 @@ __all__ = [
     "FrameKinematics",
     "body_kinematics",
     "path_geometry",
+    "path_points",
 ]
 
 # OpenSim 4 counts a conditional path point as active while
@@ -144,6 +145,84 @@ def _path_table(skel: Skeleton, muscles) -> _PathTable:
     )
 
 
+def _local_locations(
+    table: _PathTable, q: np.ndarray, derivatives: bool
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """Point locations in their bodies (n, P, 3) [m] at poses `q` (n, nc);
+    with `derivatives`, the moving points' location derivatives (n, M, 3, nc)
+    (else None); and each point's slot among the moving points (-1: fixed)."""
+    n, nc = q.shape
+    npts = table.muscle.size
+    local = np.broadcast_to(table.location, (n, npts, 3)).copy()
+    moving_slot = np.full(npts, -1)
+    dlocal = np.zeros((n, len(table.moving), 3, nc)) if derivatives else None
+    for k, (idx, p, ci) in enumerate(table.moving):
+        moving_slot[idx] = k
+        for ax in range(3):
+            if ci[ax] is None:
+                local[:, idx, ax] = p.functions[ax].value(0.0)
+                continue
+            xc = q[:, ci[ax]]
+            local[:, idx, ax] = p.functions[ax].value(xc)
+            if derivatives:
+                dlocal[:, k, ax, ci[ax]] = p.functions[ax].derivative(xc, 1)
+    return local, dlocal, moving_slot
+
+
+def _active_points(table: _PathTable, q: np.ndarray) -> np.ndarray:
+    """(n, P) whether each path point takes part at poses `q` (n, nc)."""
+    active = np.ones((q.shape[0], table.muscle.size), dtype=bool)
+    for idx, c, lo, hi in table.conditional:
+        active[:, idx] = (lo - CONDITIONAL_TOLERANCE <= q[:, c]) & (
+            q[:, c] <= hi + CONDITIONAL_TOLERANCE
+        )
+    return active
+
+
+def path_points(
+    skel: Skeleton,
+    q: np.ndarray,
+    muscles: tuple[str, ...] | None = None,
+    kinematics: FrameKinematics | None = None,
+) -> list[list[np.ndarray]]:
+    """The muscles' current path points in ground at poses `q`.
+
+    Conditional points are included only while active and moving points are
+    where their location functions put them, exactly as :func:`path_geometry`
+    measures the paths.
+
+    Args:
+        skel: The skeleton.
+        q: (n, n_coord) model coordinates [rad or m].
+        muscles: Muscle names (default: all, in model order).
+        kinematics: Precomputed :func:`body_kinematics` at `q` (Jacobians not
+            needed).
+
+    Returns:
+        One list per frame, holding per muscle a (P_i, 3) array of its
+        active path points in ground, origin to insertion [m].
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    model = skel.model
+    sel = model.muscles if muscles is None else tuple(model.muscle(m) for m in muscles)
+    table = _path_table(skel, sel)
+    fk = kinematics if kinematics is not None else body_kinematics(skel, q, jacobians=False)
+    local, _, _ = _local_locations(table, q, derivatives=False)
+    x = (
+        np.einsum("tpij,tpj->tpi", fk.rotations[:, table.body], local)
+        + fk.origins[:, table.body]
+    )
+    active = _active_points(table, q)
+    # Points are stored muscle after muscle: split each frame's active points
+    # at the muscle boundaries.
+    out = []
+    for t in range(q.shape[0]):
+        keep = np.flatnonzero(active[t])
+        bounds = np.searchsorted(table.muscle[keep], np.arange(1, len(sel)))
+        out.append(np.split(x[t, keep], bounds))
+    return out
+
+
 # Frames processed together by path_geometry (bounds its memory to a few
 # tens of MB whatever the length of the motion).
 _CHUNK_FRAMES = 128
@@ -196,32 +275,15 @@ def _path_chunk(
     on entry)."""
     q = q_all[frames]
     n, nc = q.shape
-    npts, nb = table.muscle.size, fk.rotations.shape[1]
-    # Point locations in their bodies (n, P, 3); the moving points' location
-    # functions and their derivatives (n, M, 3, nc).
-    local = np.broadcast_to(table.location, (n, npts, 3)).copy()
-    moving_slot = np.full(npts, -1)
-    dlocal = np.zeros((n, len(table.moving), 3, nc))
-    for k, (idx, p, ci) in enumerate(table.moving):
-        moving_slot[idx] = k
-        for ax in range(3):
-            if ci[ax] is None:
-                local[:, idx, ax] = p.functions[ax].value(0.0)
-                continue
-            xc = q[:, ci[ax]]
-            local[:, idx, ax] = p.functions[ax].value(xc)
-            dlocal[:, k, ax, ci[ax]] = p.functions[ax].derivative(xc, 1)
+    nb = fk.rotations.shape[1]
+    local, dlocal, moving_slot = _local_locations(table, q, derivatives=True)
     rot = fk.rotations[frames][:, table.body]  # (n, P, 3, 3)
     org = fk.origins[frames][:, table.body]  # (n, P, 3)
     x = np.einsum("tpij,tpj->tpi", rot, local) + org  # in ground [m]
     arm = x - org  # from the body origin [m]
     jac = fk.jacobians[frames].reshape(n, nb * 6, nc)  # per body: linear, angular rows
     # Points taking part, per frame; frames with the same pattern share segments.
-    active = np.ones((n, npts), dtype=bool)
-    for idx, c, lo, hi in table.conditional:
-        active[:, idx] = (lo - CONDITIONAL_TOLERANCE <= q[:, c]) & (
-            q[:, c] <= hi + CONDITIONAL_TOLERANCE
-        )
+    active = _active_points(table, q)
     patterns, group = np.unique(active, axis=0, return_inverse=True)
     group = np.reshape(group, -1)
     for g, pattern in enumerate(patterns):

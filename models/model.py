@@ -26,14 +26,20 @@ def frozen_array(values, shape: tuple[int, ...] | None = None) -> np.ndarray:
     return a
 
 
-def rotation_body_xyz(angles) -> np.ndarray:
-    """Rotation matrix of a body-fixed (intrinsic) x-y-z sequence [rad], the
-    convention of OpenSim's ``orientation`` properties: R = Rx(a) Ry(b) Rz(c)."""
+def elementary_rotations(angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rx(a), Ry(b), Rz(c) for angles (a, b, c) [rad]."""
     a, b, c = (float(v) for v in angles)
     ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
     rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
     ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
     rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
+    return rx, ry, rz
+
+
+def rotation_body_xyz(angles) -> np.ndarray:
+    """Rotation matrix of a body-fixed (intrinsic) x-y-z sequence [rad], the
+    convention of OpenSim's ``orientation`` properties: R = Rx(a) Ry(b) Rz(c)."""
+    rx, ry, rz = elementary_rotations(angles)
     return rx @ ry @ rz
 
 

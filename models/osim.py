@@ -112,12 +112,7 @@ def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
             present and ``ignore_unsupported`` is false.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(str(path), "", "file not found")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as e:
-        raise ModelFileError(str(path), "", f"malformed XML ({e})") from None
+    root = parse_xml(path)
     model_elem = root.find("Model") if root.tag == "OpenSimDocument" else None
     if model_elem is None:
         raise ModelFileError(
@@ -598,6 +593,19 @@ class _Reader:
             if not enforced or disabled:
                 continue
             self.unsupported(c, "ConstraintSet", "kinematic constraints are not modeled")
+
+
+def parse_xml(path: Path) -> ET.Element:
+    """The root element of an XML model file; a missing, unreadable or
+    malformed file raises :class:`ModelFileError` naming it."""
+    if not path.is_file():
+        raise ModelFileError(str(path), "", "file not found")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ModelFileError(str(path), "", f"malformed XML ({e})") from None
+    except OSError as e:
+        raise ModelFileError(str(path), "", f"cannot read ({e.strerror})") from None
 
 
 def _objects(model: ET.Element, set_tag: str):

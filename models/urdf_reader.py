@@ -56,8 +56,10 @@ from .model import (
     Transform,
     TransformAxis,
     breadth_first,
+    elementary_rotations,
     frozen_array,
 )
+from .osim import parse_xml
 
 __all__ = ["read_urdf", "URDF_JOINT_TYPES", "URDF_GRAVITY"]
 
@@ -73,11 +75,7 @@ _MOVING = {"revolute": "rotation", "continuous": "rotation", "prismatic": "trans
 def rotation_rpy(rpy) -> np.ndarray:
     """Rotation matrix of URDF roll-pitch-yaw angles [rad]: fixed axes x, y, z,
     ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    rx, ry, rz = elementary_rotations(rpy)
     return rz @ ry @ rx
 
 
@@ -99,12 +97,7 @@ def read_urdf(path: str | Path) -> Model:
             module docstring), naming the element.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(str(path), "", "file not found")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as e:
-        raise ModelFileError(str(path), "", f"malformed XML ({e})") from None
+    root = parse_xml(path)
     if root.tag != "robot":
         raise ModelFileError(str(path), f"<{root.tag}>", "not a URDF: expected <robot>")
     return _Reader(path, root).read()

@@ -12,7 +12,6 @@ import pytest
 from mrsolve.kinematics.external_loads import evaluate_loads, read_external_loads
 from mrsolve.kinematics.storage import write_sto
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.paths import data_dir
 
 # Loads sampled here against OpenSim's ExternalForce::getForceAtTime: both
 # evaluate the same interpolating natural cubic spline; what is left is the
@@ -23,15 +22,7 @@ POINT_TOL_M = 1e-12
 TORQUE_TOL_NM = 1e-11
 
 
-def _data() -> Path:
-    try:
-        return data_dir()
-    except DataFileError:
-        return Path("/nonexistent")
-
-
-DATA = _data()
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared data not found")
+from shared_data import DATA, needs_data  # noqa: E402
 
 LOADS_XML = DATA / "gait10dof18musc" / "subject01_walk_grf.xml"
 

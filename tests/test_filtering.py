@@ -6,7 +6,6 @@ installed) parity with Storage.pad / lowpassIIR / GCVSplineSet."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +21,6 @@ from mrsolve.kinematics.filtering import (
     prepare_table,
 )
 from mrsolve.kinematics.storage import read_table
-from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.paths import data_dir
 
 # Parity with OpenSim 4.6 on subject01_walk_IK.mot. Both sides compute the
 # same operations in double precision; the differences left are round-off
@@ -53,15 +50,8 @@ FILTERED_REL_TOL = 2e-4
 UNFILTERED_REL_TOL = 1e-6
 
 
-def _data() -> Path:
-    try:
-        return data_dir()
-    except DataFileError:
-        return Path("/nonexistent")
+from shared_data import DATA, needs_data  # noqa: E402
 
-
-DATA = _data()
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared data not found")
 IK = DATA / "gait10dof18musc" / "subject01_walk_IK.mot"
 TRANSLATIONS = {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
 

@@ -16,18 +16,8 @@ import pytest
 from mrsolve.kinematics import storage
 from mrsolve.kinematics.storage import Table, format_sto, read_table, write_sto
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.paths import data_dir
+from shared_data import DATA, needs_data  # noqa: E402
 
-
-def _data() -> Path:
-    try:
-        return data_dir()
-    except DataFileError:
-        return Path("/nonexistent")
-
-
-DATA = _data()
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared data not found")
 STORAGE_FILES = sorted(
     [*DATA.glob("*/*.mot"), *DATA.glob("*/*.sto"), *DATA.glob("*/reference_opensim/*.sto")]
 ) if DATA.is_dir() else []

@@ -9,18 +9,7 @@ import numpy as np
 import pytest
 from mrsolve.kinematics.trc import read_trc
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.paths import data_dir
-
-
-def _data() -> Path:
-    try:
-        return data_dir()
-    except DataFileError:
-        return Path("/nonexistent")
-
-
-DATA = _data()
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared data not found")
+from shared_data import DATA, needs_data  # noqa: E402
 
 HEADER = (
     "PathFileType\t4\t(X/Y/Z)\tsmall.trc\n"
