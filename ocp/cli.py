@@ -157,7 +157,10 @@ def _cmd_solve(a: argparse.Namespace) -> int:
         f"solve {sol.solve_seconds:.2f} s (total {time.perf_counter() - started:.2f} s)"
     )
     print(f"results in {out.resolve()}")
-    return 0 if sol.converged else 1
+    code = 0 if sol.converged else 1
+    if getattr(a, "view", False):
+        _show_folder(out, wait=not a.no_wait)
+    return code
 
 
 def _cmd_static(a: argparse.Namespace) -> int:
@@ -196,6 +199,179 @@ def _cmd_static(a: argparse.Namespace) -> int:
     return 0 if so.converged else 1
 
 
+def _show_folder(folder: Path, wait: bool, open_browser: bool = False, **scene_options) -> int:
+    """Build the scene of a solve's output folder, send it to a new local
+    Meshcat server, print its URL and (with `wait`) serve until Ctrl-C."""
+    from mrsolve.viz.live import show, stop
+    from mrsolve.viz.scene import scene_for
+
+    started = time.perf_counter()
+    scene = scene_for(folder, legend=True, **scene_options)
+    vis = show(scene, open_browser=open_browser)
+    st = scene.stats
+    print(
+        f"scene of {folder}: {st['frames']} frames, {st['muscles']} muscles "
+        f"({st['solved_muscles']} solved), built in {time.perf_counter() - started:.2f} s"
+    )
+    print(f"open {vis.url()}")
+    if wait:
+        print("serving until Ctrl-C")
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            print("stopped")
+    stop(vis)
+    return 0
+
+
+def _cmd_view(a: argparse.Namespace) -> int:
+    options = {"frames": a.frames, "thickness": not a.no_thickness}
+    if not a.html:
+        return _show_folder(Path(a.folder), not a.no_wait, a.open, **options)
+    from mrsolve.viz.html import write_html
+    from mrsolve.viz.scene import scene_for
+
+    started = time.perf_counter()
+    scene = scene_for(a.folder, **options)
+    path = write_html(scene, a.html)
+    st = scene.stats
+    print(
+        f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB: {st['frames']} frames, "
+        f"{st['muscles']} muscles, {st['meshes']} meshes) in {time.perf_counter() - started:.2f} s"
+    )
+    return 0
+
+
+def _cmd_plot(a: argparse.Namespace) -> int:
+    from mrsolve.viz.plots import plot_results
+
+    started = time.perf_counter()
+    folders = [*a.folders, *a.compare]
+    out = Path(a.out) if a.out else Path(folders[0]) / "plots"
+    static = False if a.no_static else a.static
+    formats = tuple(f.strip() for f in a.format.split(",") if f.strip())
+    for p in plot_results(folders, out, static=static, formats=formats):
+        print(f"wrote {p}")
+    print(f"done in {time.perf_counter() - started:.2f} s")
+    return 0
+
+
+def _verify_settings_from_folder(a: argparse.Namespace):
+    """(problem, verify settings, output folder) of a solve's output folder."""
+    import json
+
+    from mrsolve.models.exceptions import DataFileError
+
+    from .guess import GUESSES
+    from .verification import problem_from_summary
+
+    given = [
+        "--" + k.replace("_", "-")
+        for k in ("formulations", "intervals", "min_activation", "transcription", "guess")
+        if getattr(a, k) is not None
+    ]
+    if given:
+        raise _UsageError(
+            f"{', '.join(given)} only with --example (a folder's settings are its summary.json's)"
+        )
+    folder = Path(a.folder)
+    path = folder / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DataFileError(
+            str(path), "not found; give the output folder of `mrsolve solve` or `mrsolve run`"
+        ) from None
+    except (OSError, json.JSONDecodeError) as e:
+        raise DataFileError(str(path), f"cannot be read as JSON ({e})") from None
+    problem = problem_from_summary(
+        summary, where=str(path), ignore_unsupported=a.ignore_unsupported
+    )
+    try:
+        settings = {
+            "formulations": (int(summary["formulation"]),),
+            "transcription": str(summary["transcription"]),
+            "intervals": int(summary["intervals"]),
+            "degree": int(summary.get("degree") or 3),
+            "guess": summary["guess"] if summary.get("guess") in GUESSES else "arbitrary",
+        }
+    except (KeyError, TypeError, ValueError) as e:
+        raise DataFileError(str(path), f"no valid {e} entry") from None
+    print(
+        f"problem: {problem.n_muscles} muscles, {problem.n_coordinates} coordinates "
+        f"({', '.join(problem.coordinates)}), {problem.t0} s to {problem.t1} s "
+        f"(solved {problem.solve_t0:.4f} s to {problem.solve_t1:.4f} s)"
+    )
+    return problem, settings, Path(a.out) if a.out else folder, summary
+
+
+def _cmd_verify(a: argparse.Namespace) -> int:
+    from .solver import SolverOptions
+    from .verification import CHECKS, verify
+
+    started = time.perf_counter()
+    if (a.folder is None) == (a.example is None):
+        raise _UsageError("give a solve's output folder or --example NAME, not both")
+    checks = tuple(c.strip() for c in a.checks.split(",") if c.strip())
+    for c in checks:
+        if c not in CHECKS:
+            raise _UsageError(f"unknown check {c!r}; choose from {', '.join(CHECKS)}")
+    summary = None
+    if a.folder is not None:
+        problem, settings, out, summary = _verify_settings_from_folder(a)
+    else:
+        try:
+            numbers = tuple(int(f) for f in (a.formulations or "3,4").split(",") if f.strip())
+        except ValueError:
+            raise _UsageError(f"--formulations: expected e.g. 3,4, not {a.formulations}") from None
+        if not numbers or any(n not in (1, 2, 3, 4) for n in numbers):
+            raise _UsageError(f"--formulations: numbers 1 to 4, got {a.formulations!r}")
+        a.muscles, a.cutoff, a.curves = None, 6.0, "paper"
+        a.min_activation = 0.0 if a.min_activation is None else a.min_activation
+        problem = _build(a)
+        settings = {
+            "formulations": numbers,
+            "transcription": a.transcription or "lgr",
+            "intervals": a.intervals or 100,
+            "degree": 3,
+            "guess": a.guess or "arbitrary",
+        }
+        out = Path(a.out or Path("out") / f"{a.example}_verification")
+
+    def progress(line: str) -> None:
+        if not (a.quiet and line.startswith("  ")):
+            print(f"[{time.perf_counter() - started:6.1f} s] {line}", flush=True)
+
+    report = verify(
+        problem,
+        checks=checks,
+        central=not a.no_central,
+        options=SolverOptions(linear_solver=a.linear_solver, verbose=False),
+        progress=progress,
+        **settings,
+    )
+    if summary is not None and report.setup["solutions"]:
+        again, before = report.setup["solutions"][0]["objective"], summary.get("objective")
+        report.setup["summary_objective"] = before
+        if before is not None and abs(again - before) > 1e-6 * max(1.0, abs(before)):
+            print(
+                f"warning: the re-solve's objective {again:.8g} differs from the summary's "
+                f"{before:.8g}",
+                file=sys.stderr,
+            )
+    for p in report.write(out):
+        print(f"wrote {p}")
+    for c in report.checks:
+        print(f"  {'pass' if c.passed else 'FAIL'}  {c.name:8s} formulation {c.formulation}")
+    print(
+        f"verification {'passed' if report.passed else 'FAILED'}: "
+        f"{sum(c.passed for c in report.checks)} of {len(report.checks)} checks in "
+        f"{time.perf_counter() - started:.1f} s"
+    )
+    return 0 if report.passed else 1
+
+
 class _UsageError(Exception):
     pass
 
@@ -228,6 +404,10 @@ def _solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
     p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
     p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    p.add_argument(
+        "--view", action="store_true", help="show the result in a Meshcat viewer when solved"
+    )
+    p.add_argument("--no-wait", action="store_true", help="with --view: do not serve until Ctrl-C")
 
 
 def _common(p: argparse.ArgumentParser, loads: bool = False) -> None:
@@ -304,10 +484,76 @@ def build_parser() -> argparse.ArgumentParser:
     _flags(p)
     p.set_defaults(run=_cmd_solve)
 
+    p = sub.add_parser(
+        "verify",
+        help="check a solution: costate (Table 5), static-dynamic limit, mesh accuracy",
+        description="Re-solve a solve's problem (its output folder's summary.json) or an "
+        "example and run the paper's verification checks; writes verification.json and "
+        "verification.md; exit code 0 when every check passes, 1 when one fails.",
+    )
+    p.add_argument("folder", nargs="?", help="output folder of `mrsolve solve` or `mrsolve run`")
+    p.add_argument("--example", choices=("gait10dof18musc", "gait2392"), help="verify an example")
+    p.add_argument(
+        "--checks", default="costate,limit,mesh", help="comma-separated checks (default: all)"
+    )
+    p.add_argument("--formulations", help="with --example: comma-separated (default 3,4)")
+    p.add_argument("--intervals", type=int, help="with --example: mesh intervals (default 100)")
+    p.add_argument(
+        "--min-activation", type=float, help="with --example: lower activation bound (default 0)"
+    )
+    p.add_argument("--transcription", choices=("lgr", "trapezoidal"), help="with --example")
+    p.add_argument("--guess", choices=("arbitrary", "hot"), help="with --example")
+    p.add_argument(
+        "--no-central",
+        action="store_true",
+        help="costate check: skip the diagnostic central differences (2 of its 3 re-solves)",
+    )
+    p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    p.add_argument("--out", help="output folder (default: the folder verified)")
+    p.add_argument("--quiet", action="store_true", help="show only which check is running")
+    _flags(p)
+    p.set_defaults(run=_cmd_verify)
+
     p = sub.add_parser("fk", help="body origins and rotations in ground")
     _common(p)
     _flags(p)
     p.set_defaults(run=_cmd_fk)
+
+    p = sub.add_parser(
+        "view",
+        help="show a solve's result: skeleton, muscles colored by activation, forces",
+        description="Show a solve's output folder (model and motion from its summary.json) "
+        "in a Meshcat viewer, or write it as one self-contained HTML file.",
+    )
+    p.add_argument("folder", help="a solve's output folder")
+    p.add_argument("--html", metavar="FILE.html", help="write a self-contained HTML page instead")
+    p.add_argument("--no-wait", action="store_true", help="print the URL and exit (no serving)")
+    p.add_argument("--open", action="store_true", help="open the viewer in a web browser")
+    p.add_argument(
+        "--frames", type=int, help="resample the window at N frames (default: the solve's times)"
+    )
+    p.add_argument(
+        "--no-thickness", action="store_true", help="one tube radius (not by tendon force)"
+    )
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.set_defaults(run=_cmd_view)
+
+    p = sub.add_parser(
+        "plot",
+        help="figures of solutions: excitations, static vs dynamic activations, forces, reserves",
+    )
+    p.add_argument("folders", nargs="+", help="solve output folders (overlaid)")
+    p.add_argument(
+        "--compare", action="append", default=[], metavar="DIR", help="another solution to overlay"
+    )
+    p.add_argument("--out", help="folder for the figures (default: FIRST_DIR/plots)")
+    p.add_argument(
+        "--static", metavar="DIR", help="static optimization output folder (default: computed)"
+    )
+    p.add_argument("--no-static", action="store_true", help="no static optimization curves")
+    p.add_argument("--format", default="png,pdf", help="comma-separated file types (png,pdf)")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.set_defaults(run=_cmd_plot)
     return parser
 
 

@@ -177,6 +177,16 @@ class Solution:
             "solved_t0": p.solve_t0,
             "solved_t1": p.solve_t1,
             "activation_bounds": list(p.bounds.activation),
+            # Constants the command line does not set, for rebuilding the
+            # problem from this file (``mrsolve verify``).
+            "constants": {
+                "weight": p.weight,
+                "max_reserve": p.max_reserve,
+                "tendon_force_scale": p.tendon_force_scale,
+                "tau_a": p.muscles.tau_a.tolist(),
+                "tau_d": p.muscles.tau_d.tolist(),
+                "kT": p.muscles.curves.kT,
+            },
             "muscles": list(p.muscles.names),
             "coordinates": list(p.coordinates),
             "source": p.source,

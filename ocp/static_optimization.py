@@ -8,6 +8,14 @@ balance of eq. 11 with rigid tendons (force-length-velocity included):
 
 The instants are independent, so all of them are stacked into one sparse
 convex QP and solved in a single IPOPT call (a handful of iterations).
+
+Two options make it match a dynamic problem more closely (used by the
+static-dynamic limit check of :mod:`mrsolve.ocp.verification`): a rigid
+tendon of another length than its slack length (``tendon_length``, e.g. the
+length a very stiff tendon of the paper's curves settles at, 0.995-0.997
+l_T^s), and bounds on the normalized tendon force (``tendon_force_bounds``,
+those of the tendon-force state of formulations 1 and 3). The force is
+linear in the activation, so the force bounds are bounds on the activation.
 """
 
 from __future__ import annotations
@@ -75,16 +83,42 @@ def static_optimization(
     times: np.ndarray | None = None,
     *,
     activation_bounds: tuple[float, float] | None = None,
+    tendon_length: np.ndarray | None = None,
+    tendon_force_bounds: tuple[float, float] | None = None,
     verbose: bool = False,
 ) -> StaticSolution:
     """Solve static optimization at `times` [s] (default: the problem's data
-    frames). Activation bounds default to the problem's."""
+    frames). Activation bounds default to the problem's.
+
+    Args:
+        tendon_length: (n, M) normalized length lT~ [-] of the rigid tendons
+            at `times` (default 1: the slack length); the fiber velocity
+            then includes the tendon's lengthening rate.
+        tendon_force_bounds: (min, max) normalized tendon force F_T / F_M^0
+            [-] (default: none).
+    """
     data = problem.data if times is None else problem.data.sample(times)
     t = data.times
     n, m, k = t.size, problem.n_muscles, problem.n_coordinates
-    active, passive = equilibrium.rigid_tendon_forces(problem.muscles, data.length, data.velocity)
+    params = problem.muscles
+    lmt, vmt = data.length, data.velocity
+    if tendon_length is not None:
+        lt = np.broadcast_to(np.asarray(tendon_length, dtype=float), (n, m))
+        lmt = lmt - params.l_Ts * (lt - 1.0)  # fiber along the tendon as for l_T = l_Ts
+        if n > 1:
+            vmt = vmt - params.l_Ts * np.gradient(lt, t, axis=0)
+    active, passive = equilibrium.rigid_tendon_forces(params, lmt, vmt)
     active, passive = np.asarray(active), np.asarray(passive)  # (n, M) [N]
     lo, hi = activation_bounds or problem.bounds.activation
+    a_lo, a_hi = np.full((n, m), float(lo)), np.full((n, m), float(hi))
+    if tendon_force_bounds is not None:
+        # F_T = a active + passive in [f_min, f_max] F_M0, with active > 0.
+        ok = active > 1e-9 * params.F_M0
+        safe = np.where(ok, active, 1.0)
+        f_lo, f_hi = (b * params.F_M0 for b in tendon_force_bounds)
+        a_lo = np.where(ok, np.maximum(a_lo, (f_lo - passive) / safe), a_lo)
+        a_hi = np.where(ok, np.minimum(a_hi, (f_hi - passive) / safe), a_hi)
+        a_lo = np.minimum(a_lo, a_hi)
     a = ca.SX.sym("a", m, n)
     e = ca.SX.sym("e", k, n)
     g = []
@@ -99,8 +133,8 @@ def static_optimization(
         "print_time": False,
     }
     solver = ca.nlpsol("static", "ipopt", {"x": w, "f": f, "g": ca.vertcat(*g)}, opts)
-    lbx = np.r_[np.full(m * n, lo), np.full(k * n, problem.bounds.reserve[0])]
-    ubx = np.r_[np.full(m * n, hi), np.full(k * n, problem.bounds.reserve[1])]
+    lbx = np.r_[a_lo.ravel(), np.full(k * n, problem.bounds.reserve[0])]
+    ubx = np.r_[a_hi.ravel(), np.full(k * n, problem.bounds.reserve[1])]
     started = time.perf_counter()
     res = solver(x0=np.r_[np.full(m * n, 0.1), np.zeros(k * n)], lbx=lbx, ubx=ubx, lbg=0, ubg=0)
     seconds = time.perf_counter() - started
@@ -117,6 +151,6 @@ def static_optimization(
         str(stats.get("return_status", "")),
         int(stats.get("iter_count", -1)),
         seconds,
-        tuple(problem.muscles.names),
+        tuple(params.names),
         tuple(problem.coordinates),
     )

@@ -1,0 +1,23 @@
+"""A small solve shared by the viewer and plot tests: the paper's simple
+model over its gait cycle, 30 mesh intervals (about 1 s), solved once per
+test session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mrsolve.ocp.cli import main
+
+_CACHE: dict[str, Path] = {}
+
+
+def small_solve(tmp_path_factory, formulation: int = 3) -> Path:
+    """Output folder of ``mrsolve run --example gait10dof18musc --intervals 30``."""
+    key = f"f{formulation}"
+    if key not in _CACHE:
+        out = tmp_path_factory.mktemp(f"viz_solve_{key}")
+        args = ["run", "--example", "gait10dof18musc", "--quiet", "--intervals", "30"]
+        args += ["--formulation", str(formulation), "--out", str(out)]
+        assert main(args) == 0
+        _CACHE[key] = out
+    return _CACHE[key]

@@ -1,0 +1,298 @@
+"""Figures of one or more solutions, as PNG and PDF files (matplotlib's Agg
+canvas: no display, no pyplot state).
+
+- ``excitations``: every muscle's excitation over the gait cycle, 0 to 100 %
+  of the reported window t0..t1, all solutions overlaid (the paper's Figures
+  4-5 compare formulations this way);
+- ``activations``: dynamic activations against static optimization's
+  (Figure 6), static optimization run at the first solution's times unless a
+  static folder is given;
+- ``tendon_forces``: tendon force of every muscle [N];
+- ``reserves``: reserve torque of every balanced coordinate [N m].
+
+matplotlib is the optional extra ``plot`` (``pip install 'mrsolve[plot]'``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from mrsolve.kinematics.storage import Table
+from mrsolve.models.exceptions import MrsolveError
+
+from .result import Result, read_result
+
+__all__ = ["Curve", "static_result", "plot_results", "FIGURES", "require_matplotlib"]
+
+#: Figure names, in the order they are made.
+FIGURES = ("excitations", "activations", "tendon_forces", "reserves")
+
+_STYLES = ("-", "--", "-.", ":")
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
+
+
+def require_matplotlib():
+    """Import matplotlib, or raise :class:`MrsolveError` saying how to get it."""
+    try:
+        import matplotlib  # noqa: F401
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise MrsolveError(
+            "plots need matplotlib, which is not installed: pip install 'mrsolve[plot]' "
+            "(or pip install matplotlib)"
+        ) from None
+    return Figure, FigureCanvasAgg
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One solution in a figure.
+
+    Attributes:
+        result: Its output.
+        label: Legend text.
+        window: (t0, t1) [s] mapped to 0 and 100 % of the cycle.
+    """
+
+    result: Result
+    label: str
+    window: tuple[float, float]
+
+    def percent(self, times: np.ndarray) -> np.ndarray:
+        t0, t1 = self.window
+        return 100.0 * (times - t0) / (t1 - t0 if t1 > t0 else 1.0)
+
+
+def static_result(dynamic: Result) -> Result:
+    """Static optimization of `dynamic`'s problem at its times (the same
+    model, motion, loads, coordinates, muscles, cutoff, curves and activation
+    bounds), as a :class:`Result`."""
+    from mrsolve.kinematics.pipeline import load_motion
+    from mrsolve.ocp.problem import Bounds, build_problem
+    from mrsolve.ocp.static_optimization import static_optimization
+
+    src = dynamic.source()
+    s = dynamic.summary
+    motion = load_motion(src["model"], src["motion"])
+    t0, t1 = dynamic.window
+    bounds = Bounds(activation=tuple(s.get("activation_bounds", (0.01, 1.0))))
+    problem = build_problem(
+        motion,
+        tuple(s["coordinates"]),
+        t0,
+        t1,
+        loads=src.get("loads") or None,
+        id_file=src.get("id") or None,
+        muscles=tuple(s["muscles"]),
+        cutoff_hz=src.get("cutoff_hz"),
+        curves=src.get("curves", "paper"),
+        bounds=bounds,
+    )
+    times = dynamic.times
+    times = times[(times >= problem.solve_t0) & (times <= problem.solve_t1)]
+    so = static_optimization(problem, times)
+    summary = {"method": "static optimization", "converged": so.converged, "t0": t0, "t1": t1}
+    tables = {name.removesuffix(".sto"): t for name, t in so.tables().items()}
+    return Result(dynamic.folder / "(static optimization)", summary, tables)
+
+
+def _grid(n: int) -> tuple[int, int]:
+    cols = min(max(1, math.ceil(math.sqrt(n))), 8)
+    return math.ceil(n / cols), cols
+
+
+def _panel_figure(Figure, names: list[str], title: str):
+    rows, cols = _grid(len(names))
+    # Fixed margins [in] (matplotlib's constrained layout costs seconds on
+    # a 7 x 7 grid): title above, x labels and the legend below.
+    width, height = 2.9 * cols + 0.9, 2.2 * rows + 1.5
+    top, bottom, left, right = 0.55, 0.95, 0.8, 0.15
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(
+        left=left / width,
+        right=1 - right / width,
+        top=1 - top / height,
+        bottom=bottom / height,
+        hspace=0.42,
+        wspace=0.28,
+    )
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
+    fig.suptitle(title, fontsize=13, y=1 - 0.12 / height, va="top")
+    for k, ax in enumerate(axes.flat):
+        if k >= len(names):
+            ax.set_visible(False)
+            continue
+        ax.set_title(names[k], fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.set_xlim(0, 100)
+        ax.tick_params(labelsize=8)
+    return fig, axes.flat[: len(names)], rows, cols
+
+
+def _label_axes(axes, rows: int, cols: int, n: int, ylabel: str) -> None:
+    for k, ax in enumerate(axes):
+        r, c = divmod(k, cols)
+        if c == 0:
+            ax.set_ylabel(ylabel, fontsize=9)
+        # Bottom panel of each column (the last row may be short).
+        if k + cols >= n:
+            ax.set_xlabel("gait cycle [%]", fontsize=9)
+            ax.tick_params(labelbottom=True)
+
+
+def _muscle_figure(
+    Figure,
+    curves: list[tuple[Curve, str, dict]],
+    names: list[str],
+    title: str,
+    ylabel: str,
+    ylim: tuple[float, float] | None,
+):
+    """Panels per column name; `curves` holds (curve, table name, style)."""
+    fig, axes, rows, cols = _panel_figure(Figure, names, title)
+    handles = {}
+    for curve, table_name, style in curves:
+        table: Table | None = curve.result.table(table_name)
+        if table is None:
+            continue
+        x = curve.percent(table.times)
+        for ax, name in zip(axes, names, strict=True):
+            if name in table.labels:
+                (line,) = ax.plot(x, table.column(name), **style)
+                handles.setdefault(style["label"], line)
+    for ax in axes:
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+    _label_axes(axes, rows, cols, len(names), ylabel)
+    if handles:
+        fig.legend(
+            list(handles.values()),
+            list(handles.keys()),
+            loc="lower center",
+            bbox_to_anchor=(0.5, 0.0),
+            ncols=min(len(handles), 3),
+            fontsize=9,
+            frameon=False,
+        )
+    return fig
+
+
+def _style(k: int, label: str) -> dict:
+    return {
+        "color": _COLORS[k % len(_COLORS)],
+        "linestyle": _STYLES[(k // len(_COLORS)) % len(_STYLES)],
+        "linewidth": 1.4,
+        "label": label,
+    }
+
+
+def plot_results(
+    folders: list[str | Path],
+    out_dir: str | Path,
+    *,
+    static: str | Path | None | bool = None,
+    formats: tuple[str, ...] = ("png", "pdf"),
+    dpi: int = 110,
+) -> list[Path]:
+    """Draw the figures of the solutions in `folders` into `out_dir`.
+
+    Args:
+        folders: Output folders of solves (the first is the reference: its
+            window and muscles order the panels).
+        out_dir: Folder for the files (created).
+        static: A static optimization output folder; None: compute static
+            optimization for the first solution; False: no static curves.
+        formats: File types (``png``, ``pdf``, ``svg``).
+        dpi: Resolution of raster files.
+
+    Returns:
+        The files written, ``<figure>.<format>`` for each of :data:`FIGURES`
+        that has data.
+    """
+    Figure, FigureCanvasAgg = require_matplotlib()
+    results = [read_result(f) for f in folders]
+    if not results:
+        raise MrsolveError("give at least one solve output folder")
+    ref = results[0]
+    window = ref.window
+    names = [r.label for r in results]
+    if len(set(names)) < len(names):  # same label twice: add the folder path
+        names = [f"{r.label} [{r.folder.parent}]" for r in results]
+    curves = [
+        Curve(r, lab, r.window if "t0" in r.summary else window)
+        for r, lab in zip(results, names, strict=True)
+    ]
+    dynamic = [c for c in curves if not c.result.is_static]
+    so: Curve | None = None
+    if static is not False:
+        if static is None or static is True:
+            if dynamic:
+                so = Curve(static_result(dynamic[0].result), "static optimization", window)
+        else:
+            r = read_result(static)
+            so = Curve(r, f"static optimization ({r.folder.name})", window)
+    muscles: list[str] = []
+    for c in curves:
+        muscles += [m for m in c.result.muscles if m not in muscles]
+    figures = {}
+    styles = [(c, _style(k, c.label)) for k, c in enumerate(curves)]
+    figures["excitations"] = _muscle_figure(
+        Figure,
+        [(c, "excitations", s) for c, s in styles],
+        muscles,
+        "Muscle excitations",
+        "excitation [-]",
+        (0.0, 1.02),
+    )
+    act_curves = [(c, "activations", s) for c, s in styles if not c.result.is_static]
+    static_curves = [c for c in curves if c.result.is_static] + ([so] if so else [])
+    for k, c in enumerate(static_curves):
+        style = {"color": "k", "linestyle": _STYLES[1 + k % 3], "linewidth": 1.6, "label": c.label}
+        act_curves.append((c, "activations", style))
+    figures["activations"] = _muscle_figure(
+        Figure,
+        act_curves,
+        muscles,
+        "Activations: dynamic optimization against static optimization",
+        "activation [-]",
+        (0.0, 1.02),
+    )
+    figures["tendon_forces"] = _muscle_figure(
+        Figure,
+        [(c, "tendon_forces", s) for c, s in styles],
+        muscles,
+        "Tendon forces",
+        "tendon force [N]",
+        None,
+    )
+    reserve_names: list[str] = []
+    for c in curves:
+        t = c.result.table("reserves")
+        if t is not None:
+            reserve_names += [lab for lab in t.labels if lab not in reserve_names]
+    if reserve_names:
+        figures["reserves"] = _muscle_figure(
+            Figure,
+            [(c, "reserves", s) for c, s in styles],
+            reserve_names,
+            "Reserve torques",
+            "reserve torque [N m]",
+            None,
+        )
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in FIGURES:
+        fig = figures.get(name)
+        if fig is None or not any(ax.lines for ax in fig.axes):
+            continue
+        FigureCanvasAgg(fig)
+        for fmt in formats:
+            path = out / f"{name}.{fmt}"
+            fig.savefig(path, dpi=dpi)
+            written.append(path)
+    return written
