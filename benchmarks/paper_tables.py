@@ -107,12 +107,13 @@ def markdown(key, rows) -> str:
         pv, pa, pc = p if p else ("-", "-", "-")
         acc = r.get("accuracy")
         rob = r.get("robustness")
+        value = f"{r['objective']:.4f}" if r["converged"] else "-"
+        reserve = f"{r['max_reserve']:.2f}" if r["converged"] else "-"
         lines.append(
             f"| {r['guess']} | {r['formulation']} | {'YES' if r['converged'] else 'NO'} "
-            f"({r['status']}) | {r['objective']:.4f} ({pv}) | "
+            f"({r['status']}) | {value} ({pv}) | "
             f"{'-' if acc is None else f'{acc:.4f}'} ({pa}) | {r['cpu']:.1f} ({pc}) | "
-            f"{'-' if rob is None else f'{rob:.2e}'} | {r['iterations']} | "
-            f"{r['max_reserve']:.2f} |"
+            f"{'-' if rob is None else f'{rob:.2e}'} | {r['iterations']} | {reserve} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -4,6 +4,8 @@ with IPOPT (exact first and second derivatives from CasADi).
 The per-instant function of the formulation (SX) is mapped over all
 control points inside an MX graph, so the NLP has the sparse, banded
 structure of collocation; IPOPT solves it with MUMPS unless told otherwise.
+Its derivatives are assembled from per-instant ones
+(:mod:`mrsolve.ocp.derivatives`) unless ``SolverOptions(derivatives="casadi")``.
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .derivatives import assemble, compiled, point_derivatives
 from .formulations import Formulation, bounds, data_vector, formulation, point_function
 from .guess import initial_guess
 from .problem import MuscleRedundancyProblem
 from .solution import Solution
 from .transcription import Transcription, make
 
-__all__ = ["SolverOptions", "Transcribed", "transcribe", "solve"]
+__all__ = ["SolverOptions", "Transcribed", "transcribe", "nlpsol_options", "solve"]
 
 
 @dataclass(frozen=True)
@@ -33,8 +36,18 @@ class SolverOptions:
         linear_solver: ``mumps`` (bundled) or another IPOPT linear solver
             available in the CasADi build (e.g. ``ma57``, ``spral``).
         verbose: Print IPOPT's iterations.
-        expand: Expand the NLP to one SX graph (slower to build, faster
-            iterations).
+        expand: Expand the NLP to one SX graph (with ``derivatives="casadi"``:
+            slower to build, faster iterations).
+        derivatives: ``assembled`` (exact Jacobian and Hessian assembled
+            from the per-instant ones, :mod:`mrsolve.ocp.derivatives`) or
+            ``casadi`` (CasADi differentiates the whole NLP graph). Both
+            give the same derivatives.
+        codegen: Compile the per-instant functions to C (with
+            ``derivatives="assembled"``; built once, cached under
+            :func:`mrsolve.models.paths.cache_dir`). Needs a C compiler;
+            without one the functions stay interpreted.
+        threads: Evaluate the per-instant functions over the mesh in this
+            many threads (``Function.map`` "thread").
         extra: More IPOPT options by name.
     """
 
@@ -43,6 +56,9 @@ class SolverOptions:
     linear_solver: str = "mumps"
     verbose: bool = True
     expand: bool = False
+    derivatives: str = "assembled"
+    codegen: bool = False
+    threads: int = 1
     extra: dict = field(default_factory=dict)
 
 
@@ -57,6 +73,9 @@ class Transcribed:
         state_times, control_times: Grids [s].
         lbx, ubx: Variable bounds (flattened like ``nlp['x']``).
         n_defects: Number of defect constraints (they come first in g).
+        parts: What :func:`nlpsol_options` needs to assemble the derivatives:
+            the per-instant function, the state and control symbols, the
+            per-point data and the mesh step.
     """
 
     problem: MuscleRedundancyProblem
@@ -70,6 +89,7 @@ class Transcribed:
     lbx: np.ndarray
     ubx: np.ndarray
     n_defects: int
+    parts: dict = field(default_factory=dict)
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (nx, ns) and controls (nu, nc) from the NLP vector."""
@@ -119,6 +139,7 @@ def transcribe(
         lbx,
         ubx,
         int(defects.numel()),
+        {"fn": fn, "xs": xs, "us": us, "data": np.asarray(p), "h": h},
     )
 
 
@@ -148,6 +169,39 @@ def _ipopt(options: SolverOptions) -> dict:
         "print_time": False,
         "show_eval_warnings": False,
     }
+
+
+def nlpsol_options(t: Transcribed, options: SolverOptions) -> dict:
+    """``nlpsol`` options for `t`: :func:`_ipopt`'s, plus the assembled
+    derivative functions unless ``options.derivatives == "casadi"``."""
+    opts = _ipopt(options)
+    if options.derivatives == "casadi" or not t.parts:
+        return opts
+    if options.derivatives != "assembled":
+        raise ValueError(f"derivatives must be 'assembled' or 'casadi', got {options.derivatives!r}")
+    d = point_derivatives(t.parts["fn"])
+    if options.codegen:
+        from mrsolve.models.paths import cache_dir
+
+        d = compiled(d, cache_dir() / "codegen")
+    threads = max(int(options.threads), 1)
+    opts.update(
+        assemble(
+            d,
+            t.transcription,
+            t.parts["xs"],
+            t.parts["us"],
+            t.parts["data"],
+            t.parts["h"],
+            "thread" if threads > 1 else "serial",
+            threads,
+        )
+    )
+    # The multipliers come from IPOPT; CasADi's own gradient of the
+    # Lagrangian (to recompute them after the solve) is not needed.
+    opts["no_nlp_grad"] = True
+    opts["expand"] = False
+    return opts
 
 
 def solve(
@@ -183,7 +237,7 @@ def solve(
     )
     started = time.perf_counter()
     t = transcribe(problem, form, tr)
-    solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, _ipopt(options))
+    solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, nlpsol_options(t, options))
     build = time.perf_counter() - started
     w0 = guess if isinstance(guess, np.ndarray) else initial_guess(t, guess)
     lbx, ubx = t.lbx.copy(), t.ubx.copy()
