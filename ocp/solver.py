@@ -4,8 +4,10 @@ with IPOPT (exact first and second derivatives from CasADi).
 The per-instant function of the formulation (SX) is mapped over all
 control points inside an MX graph, so the NLP has the sparse, banded
 structure of collocation; IPOPT solves it with MUMPS unless told otherwise.
-Its derivatives are assembled from per-instant ones
-(:mod:`mrsolve.ocp.derivatives`) unless ``SolverOptions(derivatives="casadi")``.
+CasADi differentiates the NLP graph; ``SolverOptions(derivatives="assembled")``
+assembles the derivatives from per-instant ones instead
+(:mod:`mrsolve.ocp.derivatives`, experimental: on the simple model it does not
+converge yet).
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ class SolverOptions:
     linear_solver: str = "mumps"
     verbose: bool = True
     expand: bool = False
-    derivatives: str = "assembled"
+    derivatives: str = "casadi"
     codegen: bool = False
     threads: int = 1
     extra: dict = field(default_factory=dict)
