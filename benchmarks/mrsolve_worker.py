@@ -7,7 +7,8 @@ SPEC (JSON) keys: ``model``, ``ik``, ``loads`` (files), ``coordinates``,
 ``muscles`` (optional; default: every muscle spanning a coordinate), ``t0``,
 ``t1`` [s], ``exact_window`` (solve exactly [t0, t1] instead of the default
 window extended by 5 frames at each end), ``intervals``, ``transcription``,
-``degree``, ``formulation``, ``tau_a``, ``tau_d`` [s], ``passive_strain``,
+``degree``, ``formulation``, ``tau_a``, ``tau_d`` [s], ``fiber_damping``,
+``passive_strain``,
 ``tendon_strain`` (OpenSim curve constants e0 and the strain giving kT),
 ``bounds`` (Bounds fields), ``tolerance`` (IPOPT tol, and constr_viol_tol,
 dual_inf_tol and compl_inf_tol as MocoCasADiSolver sets them when
@@ -70,7 +71,9 @@ def build(spec: dict):
     if changes:
         curves = curves.with_(**changes)
     bounds = Bounds(**{k: tuple(v) for k, v in spec.get("bounds", {}).items()})
-    options = {k: spec[k] for k in ("tau_a", "tau_d") if spec.get(k) is not None}
+    options = {
+        k: spec[k] for k in ("tau_a", "tau_d", "fiber_damping") if spec.get(k) is not None
+    }
     motion = load_motion(spec["model"], spec["ik"])
     muscles = tuple(spec["muscles"]) if spec.get("muscles") else None
     problem = build_problem(
@@ -101,8 +104,13 @@ def run(spec: dict) -> dict:
     if spec.get("dry_run"):
         result = {"wall_problem": wall1 - wall0, "max_rss_mb": _max_rss_mb()}
         (out / "result.json").write_text(json.dumps(result, indent=1))
-        return {**result, "status": "dry run", "iterations": 0, "objective": 0.0,
-                "wall_total": wall1 - wall0}
+        return {
+            **result,
+            "status": "dry run",
+            "iterations": 0,
+            "objective": 0.0,
+            "wall_total": wall1 - wall0,
+        }
     tol = float(spec.get("tolerance", 1e-6))
     extra = dict(spec.get("ipopt", {}))
     if spec.get("strict", True):
@@ -154,6 +162,7 @@ def run(spec: dict) -> dict:
                 "tau_a": float(params.tau_a[i]),
                 "tau_d": float(params.tau_d[i]),
                 "smoothing": float(params.b[i]),
+                "fiber_damping": float(params.fiber_damping[i]),
             }
             for i, n in enumerate(names)
         },

@@ -1,8 +1,9 @@
 """Head to head with OpenSim's MocoInverse: the same muscle redundancy problem
 solved by both, timed back to back, solutions compared.
 
-    python benchmarks/vs_moco.py [--big] [--schemes hs,lgr] [--out FILE.md]
-        [--moco-cap SECONDS] [--keep DIR] [--verbose]
+    python benchmarks/vs_moco.py [--big] [--schemes hs,lgr]
+        [--moco-reserves literal,rescaled] [--out FILE.md] [--moco-cap SECONDS]
+        [--keep DIR] [--verbose]
 
 Problem A (always): gait10dof18musc (``subject01.osim``,
 ``subject01_walk_IK.mot``, ``subject01_walk_grf.xml``), both legs, all 18
@@ -20,27 +21,32 @@ Both tools solve the same problem:
   the normalized tendon force as state (Moco: ModOpReplaceMusclesWithDeGrooteFregly2016,
   ModOpUseImplicitTendonComplianceDynamicsDGF; mrsolve: formulation 3,
   ``curves="opensim"``). Moco's muscle replacement copies the original
-  muscles' constants, so mrsolve is given the same: activation/deactivation
-  time constants 0.01/0.04 s (Millard and Thelen values in these files, not
-  DGF's 0.015/0.060 defaults), passive fiber strain at one normalized force
-  (0.7 Millard, 0.6 Thelen), tendon strain at one normalized force (0.049
-  Millard, 0.033 Thelen; kT from it), excitation and activation bounds
-  [0.01, 1] (the muscles' min_control), smoothing 0.1. Fiber damping (0.1
-  from Millard) is set to 0 in Moco (ModOpFiberDampingDGF), mrsolve's model
-  has none. The worker reports Moco's processed muscle properties and this
-  script checks them against mrsolve's;
+  muscles' constants, and mrsolve is given the same: activation/deactivation
+  time constants 0.01/0.04 s (the Millard and Thelen values of these files,
+  not DGF's 0.015/0.060 defaults), passive fiber strain at one normalized
+  force (0.7 Millard, 0.6 Thelen), tendon strain at one normalized force
+  (0.049 Millard, 0.033 Thelen; kT from it), fiber damping (0.1 Millard, 0
+  Thelen), excitation and activation bounds [0.01, 1] (the muscles'
+  min_control), smoothing 0.1. The Moco worker reports its processed muscle
+  properties and this script checks them against mrsolve's. (With the
+  damping set to 0 in Moco, its IPOPT stalls on problem A: primal
+  infeasibility 0.16 after 200 iterations.)
 - mrsolve's u_F bounds are [-100, 100] (dF~T/dt within MocoCasADiSolver's
   implicit_auxiliary_derivative_bounds, [-1000, 1000] 1/s);
 - cost: MocoControlGoal is the integral of the weighted squared controls
   (no division by duration or displacement; the goal's weight is 1), so the
   reserves of the balanced coordinates (ModOpAddReserves(150): optimal force
-  150 N m, unbounded) get weight 1000, matching mrsolve's
-  integral of sum e^2 + 1000 sum (tau / 150)^2; the reserves of every other
-  coordinate get weight 0, so those residuals are free and constrain no
-  muscle (no muscle spans them in A; in B the left leg's muscles are
-  removed from Moco's model). MocoInverse's extra terms are switched off:
-  the solver's penalty 0.01 (dF~T/dt)^2 (minimize_implicit_auxiliary_derivatives)
-  and the endpoint constraint a(t0) = e(t0) (MocoInitialActivationGoal);
+  150 N m, unbounded) get weight 1000, matching mrsolve's integral of
+  sum e^2 + 1000 sum (tau / 150)^2 (``--moco-reserves literal``, the
+  default); ``rescaled`` gives the same cost with reserves of optimal force
+  150/sqrt(1000) N m and weight 1 (the same problem, its reserve controls
+  scaled like the excitations, which Moco's limited-memory Hessian
+  approximation handles better). The reserves of every other coordinate get
+  weight 0, so those residuals are free and constrain no muscle (no muscle
+  spans them in A; in B the other muscles are removed from Moco's model).
+  MocoInverse's extra terms are switched off: the solver's penalty 0.01
+  (dF~T/dt)^2 (minimize_implicit_auxiliary_derivatives) and the endpoint
+  constraint a(t0) = e(t0) (MocoInitialActivationGoal);
 - window: Moco solves exactly [t0, t1]; so does mrsolve here (its default
   extends the window by 5 frames at each end);
 - kinematics low-pass filtered at 6 Hz (TabOpLowPassFilter(6); mrsolve's
@@ -82,7 +88,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -101,9 +107,13 @@ class Case:
         coordinates: The balanced coordinates.
         tau_a, tau_d: Activation time constants [s].
         passive_strain, tendon_strain: DGF strains at one normalized force [-].
+        fiber_damping: DGF fiber damping [-].
         min_control: Lower bound of excitations and activations [-].
-        side: Keep only muscles ending so in Moco's model (None: all).
+        remove_others: Remove from Moco's model the muscles not in the problem.
         moco_cap: Default cap of Moco's IPOPT wall time [s] (None: none).
+        t0, t1: The gait cycle [s].
+        intervals: Mesh intervals.
+        expect_muscles: How many muscles span the coordinates (checked).
     """
 
     key: str
@@ -117,6 +127,7 @@ class Case:
     tau_d: float = 0.04
     passive_strain: float = 0.6
     tendon_strain: float = 0.049
+    fiber_damping: float = 0.0
     min_control: float = 0.01
     remove_others: bool = False
     moco_cap: float | None = None
@@ -124,7 +135,6 @@ class Case:
     t1: float = 1.853
     intervals: int = 100
     expect_muscles: int | None = None
-    extra: dict = field(default_factory=dict)
 
 
 CASES = {
@@ -145,6 +155,7 @@ CASES = {
         ),
         passive_strain=0.7,
         tendon_strain=0.049,
+        fiber_damping=0.1,
         expect_muscles=18,
     ),
     "B": Case(
@@ -239,6 +250,7 @@ def run_mrsolve(case: Case, muscles: list[str], scheme: str, out: Path, verbose:
         "curves": "opensim",
         "tau_a": case.tau_a,
         "tau_d": case.tau_d,
+        "fiber_damping": case.fiber_damping,
         "passive_strain": case.passive_strain,
         "tendon_strain": case.tendon_strain,
         "bounds": {
@@ -260,10 +272,18 @@ def run_mrsolve(case: Case, muscles: list[str], scheme: str, out: Path, verbose:
 
 
 def run_moco(
-    case: Case, muscles: list[str], scheme: str, out: Path, cap: float | None, guess: str,
+    case: Case,
+    muscles: list[str],
+    scheme: str,
+    out: Path,
+    cap: float | None,
+    guess: str,
+    reserves: str,
     verbose: bool,
 ) -> dict | None:
     d = _data_dir() / case.folder
+    # Both give the cost 1000 (tau / 150)^2 per balanced coordinate.
+    force, weight = (150.0, 1000.0) if reserves == "literal" else (150.0 / 1000.0**0.5, 1.0)
     spec = {
         "model": str(d / case.model),
         "ik": str(d / case.ik),
@@ -273,10 +293,10 @@ def run_moco(
         "intervals": case.intervals,
         "tolerance": 1e-6,
         "cutoff_hz": 6.0,
-        "reserve_optimal_force": 150.0,
-        "fiber_damping": 0.0,
+        "reserve_optimal_force": force,
+        "fiber_damping": case.fiber_damping,
         "keep_muscles": muscles if case.remove_others else None,
-        "reserve_weights": {c: 1000.0 for c in case.coordinates},
+        "reserve_weights": {c: weight for c in case.coordinates},
         "other_reserve_weight": 0.0,
         "initial_activation_goal": False,
         "minimize_aux_derivatives": False,
@@ -295,17 +315,24 @@ def run_moco(
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def _check_constants(mr: dict, moco: dict) -> list[str]:
+def _check_constants(case: Case, mr: dict, moco: dict) -> list[str]:
     """Differences between the muscle constants both tools used."""
     issues = []
+    keys = ("F_M0", "l_M0", "l_Ts", "alpha0", "v_max", "tau_a", "tau_d", "smoothing")
     for name, p in mr["muscles"].items():
         q = moco["muscles"].get(name)
         if q is None:
             issues.append(f"{name} not in Moco's model")
             continue
-        for key in ("F_M0", "l_M0", "l_Ts", "alpha0", "v_max", "tau_a", "tau_d", "smoothing"):
-            if abs(p[key] - q[key]) > 1e-9 * max(1.0, abs(q[key])):
-                issues.append(f"{name} {key}: mrsolve {p[key]:.6g}, Moco {q[key]:.6g}")
+        mine = {
+            **p,
+            "passive_strain": case.passive_strain,
+            "tendon_strain": case.tendon_strain,
+            "min_control": case.min_control,
+        }
+        for key in (*keys, "fiber_damping", "passive_strain", "tendon_strain", "min_control"):
+            if abs(mine[key] - q[key]) > 1e-9 * max(1.0, abs(q[key])):
+                issues.append(f"{name} {key}: mrsolve {mine[key]:.6g}, Moco {q[key]:.6g}")
     extra = set(moco["muscles"]) - set(mr["muscles"])
     if extra:
         issues.append(f"Moco has muscles mrsolve has not: {', '.join(sorted(extra))}")
@@ -343,12 +370,19 @@ def _fmt_converged(r: dict) -> str:
     return f"{'yes' if r['success'] else 'no'} ({r['status']})"
 
 
-def report(case, scheme, muscles, mr, moco, cmp, loads) -> tuple[str, float | None, float | None]:
+def report(
+    case, scheme, reserves, muscles, mr, moco, cmp, loads
+) -> tuple[str, float | None, float | None]:
     moco_scheme, mr_scheme = SCHEMES[scheme]
+    what = (
+        "150 N m, weight 1000"
+        if reserves == "literal"
+        else "150/sqrt(1000) N m, weight 1: the same cost"
+    )
     lines = [
         f"### Problem {case.key}: {case.title}, {len(muscles)} muscles, "
         f"{len(case.coordinates)} coordinates, {case.intervals} mesh intervals, "
-        f"{case.t0}-{case.t1} s",
+        f"{case.t0}-{case.t1} s; Moco's reserves {what}",
         "",
         f"load average before/after: {loads[0]:.2f} / {loads[1]:.2f}",
         "",
@@ -392,6 +426,12 @@ def main() -> None:
     ap.add_argument("--schemes", default="hs", help="comma-separated: hs, lgr")
     ap.add_argument("--moco-cap", type=float, default=None, help="cap Moco's IPOPT wall time [s]")
     ap.add_argument("--moco-guess", default="constant", choices=("constant", "bounds"))
+    ap.add_argument(
+        "--moco-reserves",
+        default="literal",
+        help="comma-separated: literal (150 N m, weight 1000), rescaled (150/sqrt(1000) N m, "
+        "weight 1)",
+    )
     ap.add_argument("--out", default=None, help="also write the tables to this markdown file")
     ap.add_argument("--keep", default=None, help="keep the solutions in this folder")
     ap.add_argument("--verbose", action="store_true")
@@ -408,26 +448,36 @@ def main() -> None:
             raise SystemExit(f"expected {case.expect_muscles} muscles, found {len(muscles)}")
         if key == "A" and sorted(coords) != sorted(case.coordinates):
             raise SystemExit(f"problem A should balance {coords}")
-        for scheme in a.schemes.split(","):
+        runs = [(s, r) for s in a.schemes.split(",") for r in a.moco_reserves.split(",")]
+        for scheme, reserves in runs:
             cap = a.moco_cap if a.moco_cap is not None else case.moco_cap
-            base = root / f"{key}_{scheme}"
+            base = root / f"{key}_{scheme}_{reserves}"
             load0 = os.getloadavg()[0]
             print(f"  [{scheme}] mrsolve ...", flush=True)
             mr = run_mrsolve(case, muscles, scheme, base / "mrsolve", a.verbose)
-            print(f"    {mr['status']}, {mr['iterations']} iterations, "
-                  f"{mr['wall_total']:.2f} s", flush=True)
-            print(f"  [{scheme}] MocoInverse{' (cap %.0f s)' % cap if cap else ''} ...",
-                  flush=True)
-            moco = run_moco(case, muscles, scheme, base / "moco", cap, a.moco_guess, a.verbose)
+            print(
+                f"    {mr['status']}, {mr['iterations']} iterations, {mr['wall_total']:.2f} s",
+                flush=True,
+            )
+            capped = f" (cap {cap:.0f} s)" if cap else ""
+            print(f"  [{scheme}] MocoInverse, {reserves} reserves{capped} ...", flush=True)
+            moco = run_moco(
+                case, muscles, scheme, base / "moco", cap, a.moco_guess, reserves, a.verbose
+            )
             load1 = os.getloadavg()[0]
             cmp = None
             if moco is not None:
-                print(f"    {moco['status']}, {moco['iterations']} iterations, "
-                      f"{moco['wall_total']:.1f} s", flush=True)
-                for issue in _check_constants(mr, moco):
+                print(
+                    f"    {moco['status']}, {moco['iterations']} iterations, "
+                    f"{moco['wall_total']:.1f} s",
+                    flush=True,
+                )
+                for issue in _check_constants(case, mr, moco):
                     print(f"    constants differ: {issue}")
                 cmp = compare(case, base / "mrsolve", base / "moco", mr, moco)
-            text, speedup, rms = report(case, scheme, muscles, mr, moco, cmp, (load0, load1))
+            text, speedup, rms = report(
+                case, scheme, reserves, muscles, mr, moco, cmp, (load0, load1)
+            )
             print("\n" + text, flush=True)
             parts.append(text)
             if speedup is not None:

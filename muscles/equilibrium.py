@@ -123,6 +123,14 @@ def _fiber_force_along_tendon(c: CurveSet, lM: Value, vM: Value, cos: Value) -> 
     )
 
 
+def _no_damping(p: MuscleParameters, what: str) -> None:
+    if (p.fiber_damping > 0).any():
+        raise ValueError(
+            f"{what} solves the force-velocity curve for the fiber velocity, which fiber "
+            "damping makes implicit; use formulation 3 or 4 (implicit) with fiber_damping > 0"
+        )
+
+
 def _fiber_velocity_from_force(c: CurveSet, a: Value, lM: Value, FT: Value, cos: Value) -> Value:
     """vM~ [-] at which the fiber balances tendon force FT~ [-] (eqs. S19,
     S14, S13); requires a f_act(lM~) > 0."""
@@ -145,9 +153,12 @@ def _residual(
     FT: Value,
     normalized: bool,
 ) -> Value:
-    """F_M cos(alpha) - F_T, [N] or over F_M0 [-] (eqs. S26, S31)."""
+    """F_M cos(alpha) - F_T, [N] or over F_M0 [-] (eqs. S26, S31), the fiber
+    force including the damping of its parallel element (``fiber_damping``)."""
     active, passive = _fiber_force_along_tendon(p.curves, lM, vM, cos)
     r = a * active + passive - FT  # [-]
+    if (p.fiber_damping > 0).any():
+        r = r + p.fiber_damping * vM * cos
     return r if normalized else p.F_M0 * r
 
 
@@ -164,6 +175,7 @@ def f1(params: MuscleParameters, a: Value, FT: Value, lMT: Value, vMT: Value) ->
         lMT: Muscle-tendon length [m].
         vMT: Muscle-tendon lengthening velocity [m/s].
     """
+    _no_damping(params, "formulation 1")
     a, FT, lMT, vMT = (as_value(x) for x in (a, FT, lMT, vMT))
     c = params.curves
     lT = tendon_force_length_inverse(FT, c)  # [-] (S7)
@@ -187,6 +199,7 @@ def f2(
             that of :func:`f1` and unused: with the fiber length as state,
             the equilibrium fixes the fiber velocity without it.
     """
+    _no_damping(params, "formulation 2")
     a, lM, lMT = (as_value(x) for x in (a, lM, lMT))
     c = params.curves
     lT, cos = _from_fiber_length(params, lM, lMT)
@@ -292,8 +305,10 @@ def rigid_tendon_forces(params: MuscleParameters, lMT: Value, vMT: Value) -> tup
 
     Returns:
         (active [N], passive [N]): F_M0 f_act f_v cos(alpha) and
-        F_M0 f_pas cos(alpha).
+        F_M0 (f_pas + fiber_damping vM~) cos(alpha).
     """
     lM, vM, cos = rigid_tendon_kinematics(params, lMT, vMT)
     active, passive = _fiber_force_along_tendon(params.curves, lM, vM, cos)
+    if (params.fiber_damping > 0).any():
+        passive = passive + params.fiber_damping * vM * cos
     return params.F_M0 * active, params.F_M0 * passive

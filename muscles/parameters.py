@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 __all__ = ["MuscleParameters"]
 
-_ARRAYS = ("F_M0", "l_M0", "l_Ts", "alpha0", "v_Mmax", "tau_a", "tau_d", "b")
+_ARRAYS = ("F_M0", "l_M0", "l_Ts", "alpha0", "v_Mmax", "tau_a", "tau_d", "b", "fiber_damping")
 _CURVE_FIELDS = frozenset(f.name for f in dataclasses.fields(CurveSet)) - {"name"}
 
 
@@ -47,6 +47,11 @@ class MuscleParameters:
         tau_d: Deactivation time constant [s], (n,).
         b: Smoothness of the activation/deactivation switch [-], (n,).
         curves: Constants of the dimensionless characteristics.
+        fiber_damping: Damping of the fiber's parallel element, as in
+            OpenSim's DeGrooteFregly2016Muscle: it adds ``fiber_damping *
+            vM~`` to the normalized fiber force (eq. 4) [-], (n,). The paper
+            has none (0, the default); only the implicit formulations (3, 4)
+            and the rigid-tendon forces support it.
     """
 
     names: tuple[str, ...]
@@ -59,6 +64,7 @@ class MuscleParameters:
     tau_d: np.ndarray = field(default=TAU_D)
     b: np.ndarray = field(default=SMOOTHING)
     curves: CurveSet = PAPER
+    fiber_damping: np.ndarray = field(default=0.0)
 
     def __post_init__(self) -> None:
         names = (self.names,) if isinstance(self.names, str) else tuple(self.names)
@@ -79,6 +85,7 @@ class MuscleParameters:
         for key in ("F_M0", "l_M0", "l_Ts", "v_Mmax", "tau_a", "tau_d", "b"):
             self._check(key, lambda v: v > 0, "> 0")
         self._check("alpha0", lambda v: (v >= 0) & (v < math.pi / 2), "in [0, pi/2)")
+        self._check("fiber_damping", lambda v: v >= 0, ">= 0")
 
     def _check(self, key: str, ok: Callable[[np.ndarray], np.ndarray], requirement: str) -> None:
         bad = ~ok(getattr(self, key))
@@ -102,6 +109,7 @@ class MuscleParameters:
         time_constants: Literal["paper", "model"] = "paper",
         b: float | Sequence[float] = SMOOTHING,
         max_contraction_velocity: float | None = None,
+        fiber_damping: float | Sequence[float] = 0.0,
     ) -> MuscleParameters:
         """Parameters of the muscles of `model`.
 
@@ -119,6 +127,8 @@ class MuscleParameters:
             b: Activation switch smoothness [-].
             max_contraction_velocity: Maximal fiber velocity in optimal fiber
                 lengths per second [1/s] replacing the file's (the paper: 10).
+            fiber_damping: Fiber damping [-] (OpenSim's DGF property; 0 in
+                the paper).
 
         Returns:
             Parameters with v_Mmax = max_contraction_velocity * l_M0 [m/s]
@@ -158,6 +168,7 @@ class MuscleParameters:
             tau_d=constant(tau_d, "deactivation_time_constant", TAU_D),
             b=b,
             curves=chosen,
+            fiber_damping=fiber_damping,
         )
 
     def with_(self, **changes) -> MuscleParameters:

@@ -83,10 +83,16 @@ def point_derivatives(fn: ca.Function) -> PointDerivatives:
     sigma = ca.SX.sym("sigma")
     lam = ca.SX.sym("lam", q.numel())
     hl = ca.triu(ca.hessian(sigma * cost + ca.dot(lam, q), z)[0])
-    jac = ca.Function("point_jac", [x, u, p], [q, jq.nz[:], cost, gc], ["x", "u", "p"],
-                      ["q", "jac", "cost", "grad"])
-    hess = ca.Function("point_hess", [x, u, p, sigma, lam], [hl.nz[:]],
-                       ["x", "u", "p", "sigma", "lam"], ["hess"])
+    jac = ca.Function(
+        "point_jac",
+        [x, u, p],
+        [q, jq.nz[:], cost, gc],
+        ["x", "u", "p"],
+        ["q", "jac", "cost", "grad"],
+    )
+    hess = ca.Function(
+        "point_hess", [x, u, p, sigma, lam], [hl.nz[:]], ["x", "u", "p", "sigma", "lam"], ["hess"]
+    )
     return PointDerivatives(fn, jac, hess, jq.sparsity(), hl.sparsity())
 
 
@@ -136,7 +142,9 @@ def _linear_maps(transcription, nx: int, ns: int, nc: int, h: float):
     xs = ca.MX.sym("X", nx, ns)
     xd = ca.MX.sym("XD", nx, nc)
     d = ca.vec(transcription.defects(xs, xd, h))
-    f = ca.Function("defect_maps", [xs, xd], [ca.jacobian(d, ca.vec(xs)), ca.jacobian(d, ca.vec(xd))])
+    f = ca.Function(
+        "defect_maps", [xs, xd], [ca.jacobian(d, ca.vec(xs)), ca.jacobian(d, ca.vec(xd))]
+    )
     ax, ad = f(np.zeros((nx, ns)), np.zeros((nx, nc)))
     return sp.csc_matrix(ax.sparse()), sp.csc_matrix(ad.sparse())
 
@@ -216,20 +224,21 @@ def assemble(
     jac_sp = ca.Sparsity.triplet(ng, nw, r_u.tolist(), c_u.tolist())
 
     q_all, jnz, cost_all, grad_all = mapped(d.jac)(xc, us, pdata)
-    g = ca.vertcat(
-        ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :])),
-        ca.vec(q_all[nx:, :]),
+    g = ca.densify(
+        ca.vertcat(
+            ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :])),
+            ca.vec(q_all[nx:, :]),
+        )
     )
     jac = ca.MX(jac_sp, ca.mtimes(ca.DM(k_jac), ca.vec(jnz)) + ca.DM(c_jac))
     jac_g = ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
 
     # ---- objective gradient -----------------------------------------------------
     gi = np.arange(nc * nz)
-    k_grad = sp.csr_matrix(
-        (np.repeat(weights, nz), (sel.ravel(), gi)), shape=(nw, nc * nz)
-    )
-    f = ca.mtimes(cost_all, ca.DM(weights))
-    grad = ca.mtimes(ca.DM(k_grad), ca.vec(grad_all))
+    k_grad = sp.csr_matrix((np.repeat(weights, nz), (sel.ravel(), gi)), shape=(nw, nc * nz))
+    f = ca.densify(ca.mtimes(cost_all, ca.DM(weights)))
+    # IPOPT reads the gradient as a dense vector.
+    grad = ca.densify(ca.mtimes(ca.DM(k_grad), ca.vec(grad_all)))
     grad_f = ca.Function("nlp_grad_f", [w, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
 
     # ---- Hessian of the Lagrangian -----------------------------------------------

@@ -24,7 +24,12 @@ from mrsolve.muscles import activation_derivative, equilibrium
 
 from .problem import MuscleRedundancyProblem
 
-__all__ = ["Formulation", "FORMULATIONS", "formulation", "point_function"]
+__all__ = ["Formulation", "FORMULATIONS", "formulation", "point_function", "moment_arm_pattern"]
+
+#: Moment arms below this everywhere in the data are round-off of a muscle
+#: that does not span the coordinate (the geometry's are 0 or ~1e-16 m
+#: there, and above 1e-3 m where a muscle spans it) [m].
+ZERO_MOMENT_ARM = 1e-12
 
 
 @dataclass(frozen=True)
@@ -80,6 +85,12 @@ def data_vector(problem: MuscleRedundancyProblem, times: np.ndarray) -> np.ndarr
     return np.column_stack([d.length, d.velocity, arms, d.torque]).T
 
 
+def moment_arm_pattern(problem: MuscleRedundancyProblem) -> np.ndarray:
+    """(M, K) bool: which muscles span which balanced coordinates (a moment
+    arm above :data:`ZERO_MOMENT_ARM` somewhere in the data)."""
+    return np.abs(problem.data.moment_arm).max(axis=0) > ZERO_MOMENT_ARM
+
+
 def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Function:
     """CasADi function (x, u, p) -> (xdot, path, cost integrand) at one
     instant; x = [a; s] (2M), u = [e; (u_F or u_v); e_T], p = data."""
@@ -93,7 +104,14 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
     extra = u[m : 2 * m] if form.implicit else None
     reserve = u[-k:]
     lmt, vmt = p[:m], p[m : 2 * m]
-    arms = ca.reshape(p[2 * m : 2 * m + m * k], m, k)
+    # Moment arms as data, structurally zero where a muscle does not span a
+    # coordinate: the moment balance then couples only the muscles that
+    # matter, which keeps the KKT systems sparse (e.g. the two legs of
+    # gait10dof18musc decouple).
+    spans = moment_arm_pattern(problem)
+    arms = ca.SX(m, k)
+    for i, j in zip(*np.nonzero(spans), strict=True):
+        arms[int(i), int(j)] = p[2 * m + int(j) * m + int(i)]
     torque = p[2 * m + m * k :]
 
     adot = activation_derivative(params, e, a)

@@ -170,7 +170,7 @@ def build_problem(
         curves: ``paper`` or ``opensim`` muscle curves.
         **options: Other :class:`MuscleRedundancyProblem` fields (weight,
             max_reserve, bounds, ...) and MuscleParameters options (tau_a,
-            tau_d, kT) passed to :meth:`MuscleParameters.from_model`.
+            tau_d, kT, fiber_damping) passed to :meth:`MuscleParameters.from_model`.
     """
     model = motion.model
     for c in coordinates:
@@ -199,7 +199,9 @@ def build_problem(
         if loads is not None:
             al = applied_loads(motion.skeleton, read_external_loads(loads), times, q)
         torque = inverse_dynamics(motion.skeleton, q, qd, qdd, al)[:, ci]
-    param_opts = {k: options.pop(k) for k in ("tau_a", "tau_d", "kT") if k in options}
+    param_opts = {
+        k: options.pop(k) for k in ("tau_a", "tau_d", "kT", "fiber_damping") if k in options
+    }
     params = MuscleParameters.from_model(model, names, curves=curves, **param_opts)
     data = ProblemData(
         times, geo.length[:, mi], geo.velocity[:, mi], geo.moment_arm[:, mi][:, :, ci], torque

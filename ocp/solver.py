@@ -1,13 +1,15 @@
 """Direct collocation of a :class:`MuscleRedundancyProblem` and its solution
-with IPOPT (exact first and second derivatives from CasADi).
+with IPOPT (exact first and second derivatives).
 
 The per-instant function of the formulation (SX) is mapped over all
 control points inside an MX graph, so the NLP has the sparse, banded
 structure of collocation; IPOPT solves it with MUMPS unless told otherwise.
-CasADi differentiates the NLP graph; ``SolverOptions(derivatives="assembled")``
-assembles the derivatives from per-instant ones instead
-(:mod:`mrsolve.ocp.derivatives`, experimental: on the simple model it does not
-converge yet).
+The exact Jacobian and Hessian are assembled from per-instant ones
+(:mod:`mrsolve.ocp.derivatives`); ``SolverOptions(derivatives="casadi")``
+lets CasADi differentiate the whole NLP graph instead (the same derivatives,
+slower: gait10dof18musc both legs, 18 muscles, 100 intervals, F3, 44
+iterations: 6.2 s against 8.3 s; gait2392, 43 muscles, 95 iterations:
+30.7 s against 74.6 s, with the MUMPS settings below).
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ class SolverOptions:
     linear_solver: str = "mumps"
     verbose: bool = True
     expand: bool = False
-    derivatives: str = "casadi"
+    derivatives: str = "assembled"
     codegen: bool = False
     threads: int = 1
     extra: dict = field(default_factory=dict)
@@ -154,10 +156,22 @@ def _ipopt(options: SolverOptions) -> dict:
         "nlp_scaling_method": "gradient-based",
     }
     if options.linear_solver == "mumps":
-        # METIS ordering: 3x faster factorizations than MUMPS's automatic
-        # choice on gait2392 (43 muscles, 30 intervals, 20 iterations:
-        # 2.95 s against 9.45 s; AMD 3.6 s, SPRAL 29 s).
-        ipopt["mumps_pivot_order"] = 5
+        # Approximate minimum fill (AMF) ordering. With the moment arms'
+        # structural zeros (formulations.point_function) it beats METIS,
+        # the previous choice, and MUMPS's automatic one: gait2392, 43
+        # muscles, 100 intervals, F3, 95 iterations: IPOPT 18.6 s against
+        # 23.2 s (METIS); gait10dof18musc, 18 muscles: 2.6 s against 3.0 s.
+        # (Before that change METIS had been 3x faster than the automatic
+        # choice: 2.95 s against 9.45 s, AMD 3.6 s, SPRAL 29 s.)
+        ipopt["mumps_pivot_order"] = 2
+        # No MUMPS scaling (IPOPT's gradient-based NLP scaling stays): its
+        # automatic row/column scaling and permutation (MC64) cost more
+        # than they give on these KKT systems. Same iterates; gait10dof18musc
+        # 18 muscles, 100 intervals, F3, 44 iterations: IPOPT 6.2 s -> 3.8 s;
+        # the simple model's F1/F3/F4 from both guesses and gait2392 F3
+        # keep their iteration counts and optima.
+        ipopt["mumps_permuting_scaling"] = 0
+        ipopt["mumps_scaling"] = 0
     ipopt.update(options.extra)
     # Expanding the mapped per-instant function to one SX graph makes IPOPT's
     # iterations ~2x faster but building the exact Hessian ~7x slower (9
@@ -180,7 +194,9 @@ def nlpsol_options(t: Transcribed, options: SolverOptions) -> dict:
     if options.derivatives == "casadi" or not t.parts:
         return opts
     if options.derivatives != "assembled":
-        raise ValueError(f"derivatives must be 'assembled' or 'casadi', got {options.derivatives!r}")
+        raise ValueError(
+            f"derivatives must be 'assembled' or 'casadi', got {options.derivatives!r}"
+        )
     d = point_derivatives(t.parts["fn"])
     if options.codegen:
         from mrsolve.models.paths import cache_dir

@@ -297,6 +297,43 @@ def test_implicit_residuals_vanish_at_explicit_derivatives(curves: CurveSet) -> 
     )
 
 
+def test_fiber_damping_adds_to_the_fiber_force() -> None:
+    # OpenSim's DGF: F_M = F_M0 (a f_act f_v + f_pas + beta vM~), along the
+    # tendon times cos(alpha); the implicit residuals and the rigid-tendon
+    # passive force gain beta vM~ cos(alpha); the explicit formulations,
+    # which invert f_v, refuse it.
+    p = _params(OPENSIM)
+    damped = p.with_(fiber_damping=[0.1, 0.0, 0.05])
+    s = _states(p, 50)
+    uv = s["vM"]
+    extra = damped.fiber_damping * uv * s["cos"]
+    _close(
+        f4(damped, s["a"], s["lM"], uv, s["lMT"], normalized=True),
+        f4(p, s["a"], s["lM"], uv, s["lMT"], normalized=True) + extra,
+        ROUNDTRIP_TOL,
+    )
+    # f3 at the tendon force rate of the undamped equilibrium: same fiber
+    # velocity, so the damped residual is the damping force alone.
+    dFT = f1(p, s["a"], s["FT"], s["lMT"], s["vMT"])
+    _close(
+        f3(damped, s["a"], s["FT"], dFT / 10.0, s["lMT"], s["vMT"], 10.0, normalized=True),
+        extra,
+        CONSISTENCY_TOL,
+    )
+    lM, vM, cos = rigid_tendon_kinematics(p, s["lMT"], s["vMT"])
+    _close(
+        rigid_tendon_forces(damped, s["lMT"], s["vMT"])[1],
+        rigid_tendon_forces(p, s["lMT"], s["vMT"])[1] + p.F_M0 * damped.fiber_damping * vM * cos,
+        ROUNDTRIP_TOL,
+    )
+    with pytest.raises(ValueError, match="fiber damping"):
+        f1(damped, s["a"], s["FT"], s["lMT"], s["vMT"])
+    with pytest.raises(ValueError, match="fiber damping"):
+        f2(damped, s["a"], s["lM"], s["lMT"])
+    with pytest.raises(ValueError, match="fiber_damping"):
+        p.with_(fiber_damping=-0.1)
+
+
 @pytest.mark.parametrize("curves", [PAPER, OPENSIM], ids=lambda c: c.name)
 def test_tendon_force_rate_is_time_derivative_along_fiber_dynamics(curves: CurveSet) -> None:
     # Move l_MT at v_MT and l~M at f2; F~T(l~M, l_MT) must change at f1.
