@@ -1,1 +1,42 @@
-"""mrsolve.kinematics."""
+"""mrsolve.kinematics: geometry and dynamics of a model's motion, with
+Pinocchio.
+
+- :mod:`~mrsolve.kinematics.skeleton`: the Pinocchio model and the coupling
+  of model coordinates to its joints;
+- :mod:`~mrsolve.kinematics.muscle_paths`: l_MT, v_MT, moment arms;
+- :mod:`~mrsolve.kinematics.inverse_dynamics`: RNEA with external loads;
+- :mod:`~mrsolve.kinematics.filtering`: OpenSim's ID coordinate filtering;
+- :mod:`~mrsolve.kinematics.storage`, :mod:`~mrsolve.kinematics.trc`,
+  :mod:`~mrsolve.kinematics.external_loads`: the file formats;
+- :mod:`~mrsolve.kinematics.pipeline`: from files to results.
+"""
+
+from .inverse_dynamics import AppliedLoad, applied_loads, inverse_dynamics
+from .muscle_paths import PathGeometry, body_kinematics, path_geometry
+from .pipeline import (
+    Motion,
+    body_tables,
+    geometry_tables,
+    inverse_dynamics_table,
+    load_motion,
+)
+from .skeleton import Skeleton
+from .storage import Table, read_table, write_sto
+
+__all__ = [
+    "AppliedLoad",
+    "Motion",
+    "PathGeometry",
+    "Skeleton",
+    "Table",
+    "applied_loads",
+    "body_kinematics",
+    "body_tables",
+    "geometry_tables",
+    "inverse_dynamics",
+    "inverse_dynamics_table",
+    "load_motion",
+    "path_geometry",
+    "read_table",
+    "write_sto",
+]

@@ -1,1 +1,35 @@
-"""mrsolve.models."""
+"""mrsolve.models: OpenSim models read without OpenSim, and their conversion.
+
+- :mod:`~mrsolve.models.osim`: `.osim` (OpenSim 3 and 4) -> :class:`Model`;
+- :mod:`~mrsolve.models.urdf_reader`: a URDF robot -> :class:`Model`;
+- :mod:`~mrsolve.models.model`: the immutable model description;
+- :mod:`~mrsolve.models.functions`: OpenSim's Function types;
+- :mod:`~mrsolve.models.chain`, :mod:`~mrsolve.models.urdf`: joints as URDF;
+- :mod:`~mrsolve.models.convert`: URDF + muscle JSON + STL meshes;
+- :mod:`~mrsolve.models.meshes`: VTP meshes;
+- :mod:`~mrsolve.models.exceptions`: the errors, one root class.
+"""
+
+from .convert import Conversion, cached_conversion, convert
+from .exceptions import DataFileError, ModelFileError, MrsolveError, UnsupportedElementError
+from .model import Body, Coordinate, Joint, Marker, Model, Muscle
+from .osim import read_osim
+from .urdf_reader import read_urdf
+
+__all__ = [
+    "Body",
+    "Conversion",
+    "Coordinate",
+    "DataFileError",
+    "Joint",
+    "Marker",
+    "Model",
+    "ModelFileError",
+    "MrsolveError",
+    "Muscle",
+    "UnsupportedElementError",
+    "cached_conversion",
+    "convert",
+    "read_osim",
+    "read_urdf",
+]
