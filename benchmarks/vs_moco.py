@@ -1,9 +1,9 @@
 """Head to head with OpenSim's MocoInverse: the same muscle redundancy problem
 solved by both, timed back to back, solutions compared.
 
-    python benchmarks/vs_moco.py [--big] [--schemes hs,lgr]
-        [--moco-reserves literal,rescaled] [--out FILE.md] [--moco-cap SECONDS]
-        [--keep DIR] [--verbose]
+    python benchmarks/vs_moco.py [--big] [--only A,B] [--tolerances 1e-4,1e-6]
+        [--schemes hs,lgr] [--moco-reserves rescaled,literal] [--out FILE.md]
+        [--moco-cap SECONDS] [--keep DIR] [--verbose]
 
 Problem A (always): gait10dof18musc (``subject01.osim``,
 ``subject01_walk_IK.mot``, ``subject01_walk_grf.xml``), both legs, all 18
@@ -37,24 +37,34 @@ Both tools solve the same problem:
   (no division by duration or displacement; the goal's weight is 1), so the
   reserves of the balanced coordinates (ModOpAddReserves(150): optimal force
   150 N m, unbounded) get weight 1000, matching mrsolve's integral of
-  sum e^2 + 1000 sum (tau / 150)^2 (``--moco-reserves literal``, the
-  default); ``rescaled`` gives the same cost with reserves of optimal force
-  150/sqrt(1000) N m and weight 1 (the same problem, its reserve controls
-  scaled like the excitations, which Moco's limited-memory Hessian
+  sum e^2 + 1000 sum (tau / 150)^2 (``--moco-reserves literal``);
+  ``rescaled`` (the default) gives the same cost with reserves of optimal
+  force 150/sqrt(1000) N m and weight 1 (the same problem, its reserve
+  controls scaled like the excitations, which Moco's limited-memory Hessian
   approximation handles better). The reserves of every other coordinate get
   weight 0, so those residuals are free and constrain no muscle (no muscle
   spans them in A; in B the other muscles are removed from Moco's model).
   MocoInverse's extra terms are switched off: the solver's penalty 0.01
   (dF~T/dt)^2 (minimize_implicit_auxiliary_derivatives) and the endpoint
   constraint a(t0) = e(t0) (MocoInitialActivationGoal);
-- window: Moco solves exactly [t0, t1]; so does mrsolve here (its default
-  extends the window by 5 frames at each end);
+- window: both solve the paper's window, the cycle extended by 5 IK frames
+  at each end (mrsolve's default; Moco is given mrsolve's window), and are
+  compared on the cycle alone. The states at the ends of the window are free
+  in both, and activations there are not unique (an initial activation of 1
+  costs nothing: the cost is on excitations); on exactly [t0, t1] this alone
+  made bifemsh's activation differ by 0.9 at t0 (RMS 0.10 over the cycle)
+  while the two agreed to 0.01 everywhere else;
 - kinematics low-pass filtered at 6 Hz (TabOpLowPassFilter(6); mrsolve's
   OpenSim ID filtering), inverse dynamics with the same ground reaction
   forces;
-- IPOPT tolerance 1e-6 on both: MocoInverse's convergence and constraint
-  tolerances, which MocoCasADiSolver passes as tol, dual_inf_tol,
-  compl_inf_tol and constr_viol_tol (mrsolve is given the same four);
+- the same IPOPT tolerance on both, each of ``--tolerances`` in turn (1e-4,
+  the shared MocoInverse reference setup's, and 1e-6, the paper's):
+  MocoInverse's convergence and constraint tolerances, which
+  MocoCasADiSolver passes as tol, dual_inf_tol, compl_inf_tol and
+  constr_viol_tol (mrsolve is given the same four). At 1e-6 MocoInverse's
+  limited-memory Hessian approximation stalls on problem A (dual
+  infeasibility about 1e-3 after 336 iterations and 20 minutes), so
+  ``--moco-cap`` is worth setting;
 - initial guess: the same constants (0.2 for activations, excitations and
   normalized tendon forces; 0 for the rest); ``--moco-guess bounds`` gives
   Moco its default (the middle of the bounds);
@@ -72,11 +82,13 @@ Moco evaluates its DAE on all cores (its default), mrsolve on one.
 
 Printed for each problem and scheme: wall time of each tool and their ratio,
 iterations, convergence, objectives, peak memory, and the RMS differences of
-activations [-] and of tendon forces [N] per muscle and overall, at the 101
-mesh points of the cycle (both tools have states there; interpolated
-linearly were they not). The last line reads
+activations [-] and of tendon forces [N] per muscle and overall, at 101
+equally spaced instants of the cycle (both tools' states interpolated
+linearly). The last line reads
 ``min speedup X, max activation RMS Y``: the smallest Moco/mrsolve wall-time
-ratio and the largest overall activation RMS difference over the runs.
+ratio and the largest overall activation RMS difference over the runs in
+which both tools converged (the ratios of the others, lower bounds on the
+speedup, are printed on the line before).
 """
 
 from __future__ import annotations
@@ -232,7 +244,9 @@ def _clean_env() -> dict:
     return env
 
 
-def run_mrsolve(case: Case, muscles: list[str], scheme: str, out: Path, verbose: bool) -> dict:
+def run_mrsolve(
+    case: Case, muscles: list[str], scheme: str, tol: float, out: Path, verbose: bool
+) -> dict:
     d = _data_dir() / case.folder
     spec = {
         "model": str(d / case.model),
@@ -242,7 +256,7 @@ def run_mrsolve(case: Case, muscles: list[str], scheme: str, out: Path, verbose:
         "muscles": muscles,
         "t0": case.t0,
         "t1": case.t1,
-        "exact_window": True,
+        "exact_window": False,
         "intervals": case.intervals,
         "transcription": SCHEMES[scheme][1],
         "degree": 3,
@@ -258,7 +272,7 @@ def run_mrsolve(case: Case, muscles: list[str], scheme: str, out: Path, verbose:
             "activation": [case.min_control, 1.0],
             "u_f": [-100.0, 100.0],
         },
-        "tolerance": 1e-6,
+        "tolerance": tol,
         "strict": True,
         "guess": "arbitrary",
         "verbose": verbose,
@@ -275,10 +289,12 @@ def run_moco(
     case: Case,
     muscles: list[str],
     scheme: str,
+    tol: float,
     out: Path,
     cap: float | None,
     guess: str,
     reserves: str,
+    window: tuple[float, float],
     verbose: bool,
 ) -> dict | None:
     d = _data_dir() / case.folder
@@ -288,10 +304,10 @@ def run_moco(
         "model": str(d / case.model),
         "ik": str(d / case.ik),
         "loads": str(d / case.loads),
-        "t0": case.t0,
-        "t1": case.t1,
+        "t0": window[0],
+        "t1": window[1],
         "intervals": case.intervals,
-        "tolerance": 1e-6,
+        "tolerance": tol,
         "cutoff_hz": 6.0,
         "reserve_optimal_force": force,
         "fiber_damping": case.fiber_damping,
@@ -371,7 +387,7 @@ def _fmt_converged(r: dict) -> str:
 
 
 def report(
-    case, scheme, reserves, muscles, mr, moco, cmp, loads
+    case, scheme, reserves, tol, muscles, mr, moco, cmp, loads
 ) -> tuple[str, float | None, float | None]:
     moco_scheme, mr_scheme = SCHEMES[scheme]
     what = (
@@ -382,7 +398,7 @@ def report(
     lines = [
         f"### Problem {case.key}: {case.title}, {len(muscles)} muscles, "
         f"{len(case.coordinates)} coordinates, {case.intervals} mesh intervals, "
-        f"{case.t0}-{case.t1} s; Moco's reserves {what}",
+        f"{case.t0}-{case.t1} s, IPOPT tolerance {tol:g}; Moco's reserves {what}",
         "",
         f"load average before/after: {loads[0]:.2f} / {loads[1]:.2f}",
         "",
@@ -428,9 +444,15 @@ def main() -> None:
     ap.add_argument("--moco-guess", default="constant", choices=("constant", "bounds"))
     ap.add_argument(
         "--moco-reserves",
-        default="literal",
+        default="rescaled",
         help="comma-separated: literal (150 N m, weight 1000), rescaled (150/sqrt(1000) N m, "
         "weight 1)",
+    )
+    ap.add_argument(
+        "--tolerances",
+        default="1e-4,1e-6",
+        help="comma-separated IPOPT tolerances, each run by both tools (1e-4: the shared "
+        "MocoInverse reference setup's; 1e-6: the paper's)",
     )
     ap.add_argument("--out", default=None, help="also write the tables to this markdown file")
     ap.add_argument("--keep", default=None, help="keep the solutions in this folder")
@@ -439,7 +461,7 @@ def main() -> None:
     os.environ.setdefault("MRSOLVE_BENCH_LD_LIBRARY_PATH", os.environ.get("LD_LIBRARY_PATH", ""))
     keys = a.only.split(",") if a.only else (["A", "B"] if a.big else ["A"])
     root = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="vs_moco_"))
-    parts, speedups, rmss = [], [], []
+    parts, speedups, bounds, rmss = [], [], [], []
     for key in keys:
         case = CASES[key]
         coords, muscles = spanned(case)
@@ -448,21 +470,39 @@ def main() -> None:
             raise SystemExit(f"expected {case.expect_muscles} muscles, found {len(muscles)}")
         if key == "A" and sorted(coords) != sorted(case.coordinates):
             raise SystemExit(f"problem A should balance {coords}")
-        runs = [(s, r) for s in a.schemes.split(",") for r in a.moco_reserves.split(",")]
-        for scheme, reserves in runs:
+        runs = [
+            (s, r, float(t))
+            for t in a.tolerances.split(",")
+            for s in a.schemes.split(",")
+            for r in a.moco_reserves.split(",")
+        ]
+        for scheme, reserves, tol in runs:
             cap = a.moco_cap if a.moco_cap is not None else case.moco_cap
-            base = root / f"{key}_{scheme}_{reserves}"
+            base = root / f"{key}_{scheme}_{reserves}_{tol:g}"
             load0 = os.getloadavg()[0]
-            print(f"  [{scheme}] mrsolve ...", flush=True)
-            mr = run_mrsolve(case, muscles, scheme, base / "mrsolve", a.verbose)
+            print(f"  [{scheme}, tolerance {tol:g}] mrsolve ...", flush=True)
+            mr = run_mrsolve(case, muscles, scheme, tol, base / "mrsolve", a.verbose)
             print(
                 f"    {mr['status']}, {mr['iterations']} iterations, {mr['wall_total']:.2f} s",
                 flush=True,
             )
             capped = f" (cap {cap:.0f} s)" if cap else ""
-            print(f"  [{scheme}] MocoInverse, {reserves} reserves{capped} ...", flush=True)
+            print(
+                f"  [{scheme}, tolerance {tol:g}] MocoInverse, {reserves} reserves{capped} ...",
+                flush=True,
+            )
+            window = (mr["solved_t0"], mr["solved_t1"])
             moco = run_moco(
-                case, muscles, scheme, base / "moco", cap, a.moco_guess, reserves, a.verbose
+                case,
+                muscles,
+                scheme,
+                tol,
+                base / "moco",
+                cap,
+                a.moco_guess,
+                reserves,
+                window,
+                a.verbose,
             )
             load1 = os.getloadavg()[0]
             cmp = None
@@ -476,19 +516,27 @@ def main() -> None:
                     print(f"    constants differ: {issue}")
                 cmp = compare(case, base / "mrsolve", base / "moco", mr, moco)
             text, speedup, rms = report(
-                case, scheme, reserves, muscles, mr, moco, cmp, (load0, load1)
+                case, scheme, reserves, tol, muscles, mr, moco, cmp, (load0, load1)
             )
             print("\n" + text, flush=True)
             parts.append(text)
+            # A ratio counts as a speedup only when both tools converged; a
+            # capped or failed MocoInverse run gives only a lower bound.
             if speedup is not None:
-                speedups.append(speedup)
-            if rms is not None:
+                both = mr["success"] and moco["success"]
+                (speedups if both else bounds).append(speedup)
+            if rms is not None and moco["success"]:
                 rmss.append(rms)
     if a.out:
         Path(a.out).write_text("\n".join(parts))
         print(f"wrote {a.out}")
     if not a.keep:
         print(f"(solutions in {root})")
+    if bounds:
+        print(
+            "runs where a tool did not converge (ratio only a lower bound on the speedup): "
+            + ", ".join(f"{b:.1f}" for b in bounds)
+        )
     x = f"{min(speedups):.1f}" if speedups else "n/a"
     y = f"{max(rmss):.4f}" if rmss else "n/a"
     print(f"min speedup {x}, max activation RMS {y}")
