@@ -78,7 +78,8 @@ wheels cannot share one), mrsolve first then Moco, and writes its solution
 to files (``.sto`` + ``result.json``) in a temporary folder (``--keep DIR``
 keeps them). Wall time is measured inside each process from reading the
 files to the solution in memory (interpreter start-up and imports excluded);
-Moco evaluates its DAE on all cores (its default), mrsolve on one.
+Moco evaluates its DAE on all cores (its default); mrsolve's MUMPS calls
+a threaded BLAS (``cpu_total`` in each ``result.json`` says how much).
 
 Printed for each problem and scheme: wall time of each tool and their ratio,
 iterations, convergence, objectives, peak memory, and the RMS differences of
@@ -398,7 +399,8 @@ def report(
     lines = [
         f"### Problem {case.key}: {case.title}, {len(muscles)} muscles, "
         f"{len(case.coordinates)} coordinates, {case.intervals} mesh intervals, "
-        f"{case.t0}-{case.t1} s, IPOPT tolerance {tol:g}; Moco's reserves {what}",
+        f"cycle {case.t0}-{case.t1} s (solved over {mr['solved_t0']:.4f}-"
+        f"{mr['solved_t1']:.4f} s), IPOPT tolerance {tol:g}; Moco's reserves {what}",
         "",
         f"load average before/after: {loads[0]:.2f} / {loads[1]:.2f}",
         "",
