@@ -17,8 +17,9 @@ ModOpUseImplicitTendonComplianceDynamicsDGF, ModOpAddReserves, kinematics
 low-pass filtered by TabOpLowPassFilter), with these changes from the SPEC so
 that it is the same problem as mrsolve's:
 
-- ``fiber_damping``: ModOpFiberDampingDGF (mrsolve's fibers have no damping;
-  the Millard muscles of gait10dof18musc carry 0.1 into DGF);
+- ``fiber_damping``: ModOpFiberDampingDGF (the Millard muscles of
+  gait10dof18musc carry 0.1 into DGF, the Thelen muscles of gait2392 0;
+  mrsolve is given the same value);
 - ``keep_muscles``: every other muscle is removed from the model;
 - ``reserve_weights``: the MocoControlGoal weight of the reserve of each named
   coordinate; the reserves of all other coordinates get ``other_reserve_weight``

@@ -63,7 +63,7 @@ Both tools solve the same problem:
   MocoCasADiSolver passes as tol, dual_inf_tol, compl_inf_tol and
   constr_viol_tol (mrsolve is given the same four). At 1e-6 MocoInverse's
   limited-memory Hessian approximation stalls on problem A (dual
-  infeasibility about 1e-3 after 336 iterations and 20 minutes), so
+  infeasibility about 1e-3 after 809 iterations and 15 minutes), so
   ``--moco-cap`` is worth setting;
 - initial guess: the same constants (0.2 for activations, excitations and
   normalized tendon forces; 0 for the rest); ``--moco-guess bounds`` gives
