@@ -9,7 +9,8 @@ Problem A (always): gait10dof18musc (``subject01.osim``,
 ``subject01_walk_IK.mot``, ``subject01_walk_grf.xml``), both legs, all 18
 muscles, every coordinate a muscle spans (hip flexion, knee and ankle of both
 sides: the script checks that no muscle spans pelvis or lumbar coordinates),
-the right gait cycle 0.618-1.853 s, 100 mesh intervals.
+the right gait cycle 0.618-1.853 s, 100 mesh intervals; MocoInverse is
+capped at 15 minutes (at tolerance 1e-6 it does not converge).
 Problem B (``--big``): gait2392 (``subject01_simbody.osim``), the 43 right-leg
 muscles spanning hip flexion, adduction and rotation, knee and ankle of the
 right leg; MocoInverse runs with a 30-minute cap (``--moco-cap``, IPOPT's
@@ -169,6 +170,7 @@ CASES = {
         passive_strain=0.7,
         tendon_strain=0.049,
         fiber_damping=0.1,
+        moco_cap=900.0,
         expect_muscles=18,
     ),
     "B": Case(
@@ -524,10 +526,10 @@ def main() -> None:
             parts.append(text)
             # A ratio counts as a speedup only when both tools converged; a
             # capped or failed MocoInverse run gives only a lower bound.
+            both = moco is not None and mr["success"] and moco["success"]
             if speedup is not None:
-                both = mr["success"] and moco["success"]
                 (speedups if both else bounds).append(speedup)
-            if rms is not None and moco["success"]:
+            if rms is not None and both:
                 rmss.append(rms)
     if a.out:
         Path(a.out).write_text("\n".join(parts))
