@@ -71,9 +71,7 @@ def build(spec: dict):
     if changes:
         curves = curves.with_(**changes)
     bounds = Bounds(**{k: tuple(v) for k, v in spec.get("bounds", {}).items()})
-    options = {
-        k: spec[k] for k in ("tau_a", "tau_d", "fiber_damping") if spec.get(k) is not None
-    }
+    options = {k: spec[k] for k in ("tau_a", "tau_d", "fiber_damping") if spec.get(k) is not None}
     motion = load_motion(spec["model"], spec["ik"])
     muscles = tuple(spec["muscles"]) if spec.get("muscles") else None
     problem = build_problem(
@@ -139,6 +137,16 @@ def run(spec: dict) -> dict:
         "success": sol.converged,
         "status": sol.status,
         "iterations": sol.iterations,
+        # Solved in independent blocks: every block's iterations together.
+        "iterations_total": sum(b["iterations"] for b in sol.blocks) or sol.iterations,
+        "blocks": [
+            {
+                "muscles": len(b["muscles"]),
+                "iterations": b["iterations"],
+                "status": b["ipopt_status"],
+            }
+            for b in sol.blocks
+        ],
         "objective": sol.objective,
         "wall_total": wall2 - wall0,
         "wall_problem": wall1 - wall0,

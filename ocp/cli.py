@@ -144,7 +144,9 @@ def _cmd_solve(a: argparse.Namespace) -> int:
         intervals=a.intervals,
         degree=a.degree,
         guess=a.guess,
-        options=SolverOptions(linear_solver=a.linear_solver, verbose=not a.quiet),
+        options=SolverOptions(
+            linear_solver=a.linear_solver, verbose=not a.quiet, decompose=not a.whole
+        ),
     )
     out = Path(a.out or Path("out") / (a.example or "solve"))
     paths = sol.write(out, {"guess": a.guess})
@@ -152,7 +154,9 @@ def _cmd_solve(a: argparse.Namespace) -> int:
         print(f"wrote {p}")
     print(
         f"formulation {a.formulation}, {a.transcription} {a.intervals} intervals, guess {a.guess}: "
-        f"{sol.status} in {sol.iterations} iterations, objective {sol.objective:.6g}, "
+        f"{sol.status} in {sol.iterations} iterations"
+        + (f" (blocks: {'+'.join(str(b['iterations']) for b in sol.blocks)})" if sol.blocks else "")
+        + f", objective {sol.objective:.6g}, "
         f"max |reserve| {abs(sol.reserves).max():.3g} N m, build {sol.build_seconds:.2f} s, "
         f"solve {sol.solve_seconds:.2f} s (total {time.perf_counter() - started:.2f} s)"
     )
@@ -404,6 +408,12 @@ def _solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
     p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
     p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    p.add_argument(
+        "--whole",
+        action="store_true",
+        help="one NLP for the whole problem (default: its independent blocks, e.g. the "
+        "two legs, one after the other; same optimum)",
+    )
     p.add_argument(
         "--view", action="store_true", help="show the result in a Meshcat viewer when solved"
     )

@@ -14,9 +14,10 @@ import numpy as np
 from mrsolve.kinematics.storage import Table, write_sto
 from mrsolve.muscles import equilibrium
 
-__all__ = ["Solution"]
+__all__ = ["SUCCESS", "Solution"]
 
-_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT statuses that count as converged, best first.
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,12 +30,16 @@ class Solution:
         lam_g: Constraint multipliers.
         lam_x: Bound multipliers.
         objective: Optimal cost [s] (eq. 8).
-        status: IPOPT's return status.
-        iterations: IPOPT iterations.
+        status: IPOPT's return status (of a block that failed, if any,
+            when the problem was solved in blocks).
+        iterations: IPOPT iterations (the most of any block).
         build_seconds: Building the NLP and the solver [s].
         solve_seconds: IPOPT's wall time [s].
         guess: Name of the initial guess (``arbitrary``, ``hot``, ``warm
             start`` for a given NLP vector), for the summary.
+        blocks: When the independent blocks were solved one after the
+            other (:mod:`mrsolve.ocp.blocks`): per block, its muscles,
+            coordinates, IPOPT status, iterations, objective and time.
     """
 
     transcribed: object
@@ -47,11 +52,10 @@ class Solution:
     build_seconds: float
     solve_seconds: float
     guess: str | None = None
+    blocks: tuple = ()
 
     @staticmethod
-    def from_nlp(
-        t, res, stats, build: float, seconds: float, guess: str | None = None
-    ) -> Solution:
+    def from_nlp(t, res, stats, build: float, seconds: float, guess: str | None = None) -> Solution:
         return Solution(
             t,
             np.asarray(res["x"]).ravel(),
@@ -67,7 +71,7 @@ class Solution:
 
     @property
     def converged(self) -> bool:
-        return self.status in _SUCCESS
+        return self.status in SUCCESS
 
     @property
     def problem(self):
@@ -171,6 +175,11 @@ class Solution:
             "objective": self.objective,
             "build_seconds": round(self.build_seconds, 4),
             "solve_seconds": round(self.solve_seconds, 4),
+            "blocks": [
+                {k: b[k] for k in ("coordinates", "ipopt_status", "iterations", "solve_seconds")}
+                | {"muscles": len(b["muscles"])}
+                for b in self.blocks
+            ],
             "max_abs_reserve": float(np.abs(self.reserves).max()) if self.times.size else 0.0,
             "t0": p.t0,
             "t1": p.t1,

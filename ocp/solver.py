@@ -20,11 +20,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .blocks import blocks, constraint_index, subproblem, variable_index
 from .derivatives import assemble, compiled, point_derivatives
 from .formulations import Formulation, bounds, data_vector, formulation, point_function
 from .guess import initial_guess
 from .problem import MuscleRedundancyProblem
-from .solution import Solution
+from .solution import SUCCESS, Solution
 from .transcription import Transcription, make
 
 __all__ = ["SolverOptions", "Transcribed", "transcribe", "nlpsol_options", "solve"]
@@ -52,6 +53,9 @@ class SolverOptions:
             without one the functions stay interpreted.
         threads: Evaluate the per-instant functions over the mesh in this
             many threads (``Function.map`` "thread").
+        decompose: Solve the independent blocks of the problem
+            (:mod:`mrsolve.ocp.blocks`: e.g. the two legs) one after the
+            other instead of all at once (same optimum).
         extra: More IPOPT options by name.
     """
 
@@ -63,6 +67,7 @@ class SolverOptions:
     derivatives: str = "assembled"
     codegen: bool = False
     threads: int = 1
+    decompose: bool = True
     extra: dict = field(default_factory=dict)
 
 
@@ -255,16 +260,76 @@ def solve(
     )
     started = time.perf_counter()
     t = transcribe(problem, form, tr)
-    solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, nlpsol_options(t, options))
+    parts = blocks(problem) if options.decompose else ()
+    solver = None
+    if len(parts) <= 1:
+        solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, nlpsol_options(t, options))
     build = time.perf_counter() - started
+    name = guess if isinstance(guess, str) else "warm start"
     w0 = guess if isinstance(guess, np.ndarray) else initial_guess(t, guess)
     lbx, ubx = t.lbx.copy(), t.ubx.copy()
     if fixed_initial_state is not None:
         nx = t.x_shape[0]
         lbx[:nx] = ubx[:nx] = fixed_initial_state
+    if solver is None:
+        return _solve_blocks(t, parts, options, w0, lbx, ubx, name, build)
     started = time.perf_counter()
     res = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
     seconds = time.perf_counter() - started
-    stats = solver.stats()
-    name = guess if isinstance(guess, str) else "warm start"
-    return Solution.from_nlp(t, res, stats, build, seconds, name)
+    return Solution.from_nlp(t, res, solver.stats(), build, seconds, name)
+
+
+def _solve_blocks(t, parts, options, w0, lbx, ubx, name, build) -> Solution:
+    """Solve the blocks of `t`'s problem one after the other and put their
+    solutions together in the whole NLP's layout (:mod:`mrsolve.ocp.blocks`)."""
+    w, lam_x = np.zeros(w0.size), np.zeros(w0.size)
+    lam_g = np.zeros(t.nlp["g"].numel())
+    objective, seconds, info = 0.0, 0.0, []
+    for number, block in enumerate(parts, 1):
+        sub = subproblem(t.problem, block)
+        if options.verbose:
+            print(
+                f"mrsolve: block {number} of {len(parts)}: {sub.n_muscles} muscles, "
+                f"{', '.join(sub.coordinates)}",
+                flush=True,
+            )
+        begun = time.perf_counter()
+        tb = transcribe(sub, t.form, t.transcription)
+        solver = ca.nlpsol(f"mrsolve_block{number}", "ipopt", tb.nlp, nlpsol_options(tb, options))
+        build += time.perf_counter() - begun
+        iw, ig = variable_index(t, block), constraint_index(t, block)
+        begun = time.perf_counter()
+        res = solver(x0=w0[iw], lbx=lbx[iw], ubx=ubx[iw], lbg=0.0, ubg=0.0)
+        took = time.perf_counter() - begun
+        seconds += took
+        stats = solver.stats()
+        w[iw] = np.asarray(res["x"]).ravel()
+        lam_x[iw] = np.asarray(res["lam_x"]).ravel()
+        lam_g[ig] = np.asarray(res["lam_g"]).ravel()
+        objective += float(res["f"])
+        info.append(
+            {
+                "muscles": list(sub.muscles.names),
+                "coordinates": list(sub.coordinates),
+                "ipopt_status": str(stats.get("return_status", "")),
+                "iterations": int(stats.get("iter_count", -1)),
+                "objective": float(res["f"]),
+                "solve_seconds": round(took, 4),
+            }
+        )
+    failed = [b["ipopt_status"] for b in info if b["ipopt_status"] not in SUCCESS]
+    statuses = [b["ipopt_status"] for b in info]
+    status = failed[0] if failed else max(statuses, key=SUCCESS.index)
+    return Solution(
+        t,
+        w,
+        lam_g,
+        lam_x,
+        objective,
+        status,
+        max(b["iterations"] for b in info),
+        build,
+        seconds,
+        name,
+        tuple(info),
+    )
