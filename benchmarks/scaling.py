@@ -18,8 +18,11 @@ belongs to that run alone:
 Every run is mrsolve's default problem and solver: formulation 3, Radau
 collocation of degree 3, the paper's curves, bounds and weights, the
 arbitrary guess, IPOPT tolerance 1e-6, the gait cycle 0.618-1.853 s.
-Reported: wall time of the NLP build and of IPOPT, iterations, time per
-iteration, peak memory, and the growth exponents fitted by least squares on
+The problem is solved in its independent blocks (:mod:`mrsolve.ocp.blocks`:
+18 muscles are two legs of 9, 92 are two legs of 43 and the trunk's 6).
+Reported: wall time of the NLP build and of IPOPT, iterations (of the
+slowest block, and of all blocks together), IPOPT time per iteration (of
+all blocks together), peak memory, and the growth exponents fitted by least squares on
 log-log axes, of the solve time (build + IPOPT), of the time per iteration
 and of the peak memory above the baseline (a process that reads the model and
 motion and builds the problem without solving it). Each run is capped at
@@ -120,7 +123,9 @@ def sweep(label: str, runs: list[tuple[int, int]], root: Path, timeout: float, b
             "ipopt": r["wall_solve"],
             "solve": solve,
             "iterations": r["iterations"],
-            "per_iteration": r["wall_solve"] / max(r["iterations"], 1),
+            "blocks": "+".join(str(b["muscles"]) for b in r.get("blocks", [])) or "1",
+            "iterations_total": r.get("iterations_total", r["iterations"]),
+            "per_iteration": r["wall_solve"] / max(r.get("iterations_total", r["iterations"]), 1),
             "rss": r["max_rss_mb"],
             "rss_above": max(r["max_rss_mb"] - baseline, 1e-3),
             "status": r["status"],
@@ -139,14 +144,16 @@ def table(title: str, key: str, rows: list[dict]) -> str:
     lines = [
         f"### {title}",
         "",
-        "| muscles | intervals | NLP variables | build [s] | IPOPT [s] | iterations | "
-        "IPOPT per iteration [ms] | peak RSS [MB] | above baseline [MB] | status |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| muscles | blocks | intervals | NLP variables | build [s] | IPOPT [s] | iterations "
+        "(all blocks) | IPOPT per iteration [ms] | peak RSS [MB] | above baseline [MB] | "
+        "status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['muscles']} | {r['intervals']} | {r['variables']} | {r['build']:.2f} | "
-            f"{r['ipopt']:.2f} | {r['iterations']} | {1000 * r['per_iteration']:.1f} | "
+            f"| {r['muscles']} | {r['blocks']} | {r['intervals']} | {r['variables']} | "
+            f"{r['build']:.2f} | {r['ipopt']:.2f} | {r['iterations']} ({r['iterations_total']}) | "
+            f"{1000 * r['per_iteration']:.1f} | "
             f"{r['rss']:.0f} | {r['rss_above']:.0f} | {r['status']} |"
         )
     if len(rows) >= 2:

@@ -53,6 +53,10 @@ class SolverOptions:
             without one the functions stay interpreted.
         threads: Evaluate the per-instant functions over the mesh in this
             many threads (``Function.map`` "thread").
+        scale_objective: Give IPOPT the objective divided by the mesh step
+            h (``obj_scaling_factor`` 1/h): the quadrature of the cost then
+            has gradients of order one per instant on every mesh, so IPOPT's
+            tolerance means the same whatever the number of intervals.
         decompose: Solve the independent blocks of the problem
             (:mod:`mrsolve.ocp.blocks`: e.g. the two legs) one after the
             other instead of all at once (same optimum).
@@ -67,6 +71,7 @@ class SolverOptions:
     derivatives: str = "assembled"
     codegen: bool = False
     threads: int = 1
+    scale_objective: bool = True
     decompose: bool = True
     extra: dict = field(default_factory=dict)
 
@@ -152,7 +157,14 @@ def transcribe(
     )
 
 
-def _ipopt(options: SolverOptions) -> dict:
+def objective_scale(t: Transcribed) -> float:
+    """IPOPT's ``obj_scaling_factor`` for `t`: 1 / mesh step [1/s]."""
+    return 1.0 / ((t.problem.solve_t1 - t.problem.solve_t0) / t.transcription.intervals)
+
+
+def _ipopt(options: SolverOptions, t: Transcribed | None = None) -> dict:
+    """``nlpsol`` options of IPOPT (objective scaled for `t`, if given and
+    ``options.scale_objective``)."""
     ipopt = {
         "tol": options.tolerance,
         "max_iter": options.max_iterations,
@@ -177,6 +189,8 @@ def _ipopt(options: SolverOptions) -> dict:
         # keep their iteration counts and optima.
         ipopt["mumps_permuting_scaling"] = 0
         ipopt["mumps_scaling"] = 0
+    if t is not None and options.scale_objective:
+        ipopt["obj_scaling_factor"] = objective_scale(t)
     ipopt.update(options.extra)
     # Expanding the mapped per-instant function to one SX graph makes IPOPT's
     # iterations ~2x faster but building the exact Hessian ~7x slower (9
@@ -195,7 +209,7 @@ def _ipopt(options: SolverOptions) -> dict:
 def nlpsol_options(t: Transcribed, options: SolverOptions) -> dict:
     """``nlpsol`` options for `t`: :func:`_ipopt`'s, plus the assembled
     derivative functions unless ``options.derivatives == "casadi"``."""
-    opts = _ipopt(options)
+    opts = _ipopt(options, t)
     if options.derivatives == "casadi" or not t.parts:
         return opts
     if options.derivatives != "assembled":

@@ -326,6 +326,7 @@ class _FixedStart:
             linear_solver=options.linear_solver,
             verbose=False,
             expand=options.expand,
+            scale_objective=options.scale_objective,
             extra=dict(options.extra),
         )
         warm = replace(
@@ -341,8 +342,8 @@ class _FixedStart:
                 "warm_start_mult_bound_push": 1e-12,
             },
         )
-        self.cold_solver = ca.nlpsol("verify_cold", "ipopt", self.t.nlp, _ipopt(base))
-        self.warm_solver = ca.nlpsol("verify_warm", "ipopt", self.t.nlp, _ipopt(warm))
+        self.cold_solver = ca.nlpsol("verify_cold", "ipopt", self.t.nlp, _ipopt(base, self.t))
+        self.warm_solver = ca.nlpsol("verify_warm", "ipopt", self.t.nlp, _ipopt(warm, self.t))
         nx = self.t.x_shape[0]
         self.x_lo, self.x_hi = self.t.lbx[:nx], self.t.ubx[:nx]
 

@@ -7,16 +7,21 @@ gait10dof18musc with both legs balanced (18 muscles, 6 coordinates).
   whole NLP's constraints and cost at any point are the blocks' put
   together (the whole NLP is the direct sum of the blocks');
 - solving the blocks one after the other reaches the optimum of the whole
-  problem solved at once: same objective, activations and multipliers.
+  problem solved at once: same objective, activations and multipliers;
+- ``mrsolve solve`` solves in blocks and lists them in summary.json;
+  ``--whole`` solves one NLP.
 """
 
 from __future__ import annotations
+
+import json
 
 import casadi as ca
 import numpy as np
 import pytest
 from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.ocp.blocks import blocks, constraint_index, subproblem, variable_index
+from mrsolve.ocp.cli import main
 from mrsolve.ocp.examples import example
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.problem import build_problem
@@ -119,3 +124,43 @@ def test_blocks_reach_the_whole_problems_optimum(problem, record_property):
     assert np.abs(split.lam_g - whole.lam_g).max() < SAME_MULTIPLIER_TOL
     summary = split.summary()
     assert [b["muscles"] for b in summary["blocks"]] == [9, 9]
+
+
+@pytest.mark.parametrize("whole", [False, True])
+def test_cli_solve_blocks_or_whole(tmp_path, capsys, whole):
+    ex = example("gait10dof18musc")
+    out = tmp_path / "solve"
+    args = [
+        "solve",
+        "--model",
+        str(ex.path("model")),
+        "--ik",
+        str(ex.path("ik")),
+        "--loads",
+        str(ex.path("loads")),
+        "--coordinates",
+        ",".join(BOTH_LEGS),
+        "--t0",
+        str(ex.t0),
+        "--t1",
+        str(ex.t1),
+        "--intervals",
+        str(INTERVALS),
+        "--quiet",
+        "--out",
+        str(out),
+        *(["--whole"] if whole else []),
+    ]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] is True
+    assert len(summary["muscles"]) == 18
+    if whole:
+        assert summary["blocks"] == [] and "blocks:" not in printed
+    else:
+        assert [b["coordinates"] for b in summary["blocks"]] == [
+            list(BOTH_LEGS[:3]),
+            list(BOTH_LEGS[3:]),
+        ]
+        assert "(blocks: " in printed
