@@ -171,6 +171,17 @@ def _ipopt(options: SolverOptions, t: Transcribed | None = None) -> dict:
         "linear_solver": options.linear_solver,
         "print_level": 5 if options.verbose else 0,
         "nlp_scaling_method": "gradient-based",
+        # IPOPT scales each constraint by 100 / its largest gradient at the
+        # starting point, down to this factor (its default 1e-8). From the
+        # paper's arbitrary guess formulation 4 on gait2392 starts with
+        # tendons stretched so far that tendon forces, and the gradients of
+        # the moment balance, reach ~1e12; scaled by 1e-8 those constraints
+        # then hardly count. Floored at 1e-4 (it acts on gradients above 1e6
+        # only): F4 arbitrary, 100 intervals, 276 iterations / 565 s -> 240 /
+        # 111 s (50 intervals: 263 / 235 s -> 232 / 58 s); F3 everywhere and
+        # F4 from the hot guess unchanged; simple model F1 hot 88 -> 91,
+        # F2 hot 120 -> 95 iterations.
+        "nlp_scaling_min_value": 1e-4,
     }
     if options.linear_solver == "mumps":
         # Approximate minimum fill (AMF) ordering. With the moment arms'
