@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from .formulations import Formulation, moment_arm_pattern
 from .problem import MuscleRedundancyProblem, ProblemData
@@ -45,33 +47,24 @@ def blocks(problem: MuscleRedundancyProblem) -> tuple[Block, ...]:
     everything; any block can carry them)."""
     spans = moment_arm_pattern(problem)  # (M, K)
     m, k = spans.shape
-    parent = list(range(m + k))  # muscles 0..M-1, coordinates M..M+K-1
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, j in zip(*np.nonzero(spans), strict=True):
-        a, b = root(int(i)), root(m + int(j))
-        if a != b:
-            parent[max(a, b)] = min(a, b)
-    groups: dict[int, tuple[list[int], list[int]]] = {}
-    lone_m = [i for i in range(m) if not spans[i].any()]
-    lone_k = [j for j in range(k) if not spans[:, j].any()]
-    for j in range(k):
-        if j not in lone_k:
-            groups.setdefault(root(m + j), ([], []))[1].append(j)
-    for i in range(m):
-        if i not in lone_m:
-            groups[root(i)][0].append(i)
-    parts = sorted(groups.values(), key=lambda g: g[1][0])
+    # Graph on muscles 0..M-1 and coordinates M..M+K-1.
+    rows, cols = np.nonzero(spans)
+    graph = coo_matrix((np.ones(rows.size), (rows, m + cols)), shape=(m + k, m + k))
+    _, label = connected_components(graph, directed=False)
+    spanning = spans.any(axis=1)
+    spanned = spans.any(axis=0)
+    parts = []
+    for c in dict.fromkeys(label[m:][spanned]):  # components in coordinate order
+        muscles = np.flatnonzero((label[:m] == c) & spanning)
+        parts.append((muscles, np.flatnonzero((label[m:] == c) & spanned)))
     if not parts:
         return (Block(np.arange(m), np.arange(k)),)
     first_m, first_k = parts[0]
-    parts[0] = (sorted(first_m + lone_m), sorted(first_k + lone_k))
-    return tuple(Block(np.array(mu, dtype=int), np.array(co, dtype=int)) for mu, co in parts)
+    parts[0] = (
+        np.union1d(first_m, np.flatnonzero(~spanning)),
+        np.union1d(first_k, np.flatnonzero(~spanned)),
+    )
+    return tuple(Block(mu.astype(int), co.astype(int)) for mu, co in parts)
 
 
 def subproblem(problem: MuscleRedundancyProblem, block: Block) -> MuscleRedundancyProblem:
