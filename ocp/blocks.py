@@ -108,13 +108,17 @@ def variable_index(t, block: Block) -> np.ndarray:
 
 
 def constraint_index(t, block: Block) -> np.ndarray:
-    """Positions in the whole constraint vector of `t` (defects, then path
-    constraints) of the block's constraints, in the block's order."""
+    """Positions in the whole constraint vector of `t` (defects, path
+    constraints, initial slopes) of the block's constraints, in the block's
+    order."""
     x, _, path = _rows(t.problem, t.form, block)
     nx = t.x_shape[0]
-    n_path = t.nlp["g"].numel() - t.n_defects
+    n_path = t.nlp["g"].numel() - t.n_defects - t.n_initial
     per_point = t.problem.n_coordinates + (t.problem.n_muscles if t.form.implicit else 0)
+    held = t.form.control_derivative_rows(t.problem.n_muscles)[: t.n_initial]
+    initial = np.searchsorted(held, x[np.isin(x, held)])
     return np.r_[
         _grid(x, t.n_defects // nx, nx),
         _grid(path, n_path // per_point, per_point, t.n_defects),
+        t.n_defects + n_path + initial,
     ]

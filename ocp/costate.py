@@ -23,14 +23,21 @@ divided by h w_j is the discrete costate equation for
     lam(t_kj) = -Lambda_kj / (h w_j)                      (collocation points)
 
 (the sum over C[j, .] weighted by w is the Radau adjoint derivative). The
-initial state X_0,0 appears only in the defects of the first interval (it
-has no control, cost or path constraint), so
+initial state X_0,0 has no control, cost or path constraint; it appears in
+the defects of the first interval and, for the states whose derivative is a
+control (implicit formulations), in the initial-slope constraint ``S_i =
+sum_r X_0,r,i C[r, 0] / h - xdot_0,i`` (multiplier sigma_i), so
 
-    dL/dX_0 = sum_j C[0, j] Lambda_0j / h + lam_x(X_0) = 0,
+    dL/dX_0 = sum_j C[0, j] Lambda_0j / h + C[0, 0] sigma / h + lam_x(X_0) = 0,
 
 and, X_0 being fixed (or free, with lam_x = 0 strictly inside its bounds),
 
-    lam(t0) = dJ*/dX_0 = sum_j C[0, j] Lambda_0j / h  (= -lam_x(X_0)).
+    lam(t0) = dJ*/dX_0 = sum_j C[0, j] Lambda_0j / h + C[0, 0] sigma / h
+            (= -lam_x(X_0)),
+
+sigma being zero for the other states. (In the first interval the
+initial-slope multipliers also enter the stationarity of X_0,j, j >= 1; the
+mapping at those points leaves them out.)
 
 It is exact for the NLP (the envelope theorem), not an approximation. With
 the initial state free and inside its bounds it is zero (the transversality
@@ -52,7 +59,8 @@ Defect multipliers are laid out as :meth:`Transcription.defects` stacks the
 defects and ``ca.vec`` flattens them (column-major): LGR rows are
 (interval k, state i) and columns the collocation points j, so
 ``lam_g[j * N * nx + k * nx + i]``; trapezoidal ``lam_g[k * nx + i]``. Path
-constraint multipliers follow, ``(n_path, n_controls)`` column-major.
+constraint multipliers follow, ``(n_path, n_controls)`` column-major, then
+those of the initial slopes.
 """
 
 from __future__ import annotations
@@ -66,6 +74,7 @@ from .transcription import LegendreGaussRadau, Trapezoidal
 __all__ = [
     "defect_multipliers",
     "path_multipliers",
+    "initial_slope_multipliers",
     "costate",
     "initial_costate",
     "lagrangian_initial_state_gradient",
@@ -96,8 +105,20 @@ def path_multipliers(solution) -> np.ndarray:
     """Multipliers of the path constraints, (n_path, n_controls)."""
     t = solution.transcribed
     nc = t.u_shape[1]
-    lam = np.asarray(solution.lam_g[t.n_defects :], dtype=float)
+    end = np.asarray(solution.lam_g).size - t.n_initial
+    lam = np.asarray(solution.lam_g[t.n_defects : end], dtype=float)
     return lam.reshape(nc, -1).T
+
+
+def initial_slope_multipliers(solution) -> np.ndarray:
+    """Multipliers sigma of the initial-slope constraints, (nx,): zero for
+    the states whose initial slope is not held."""
+    t = solution.transcribed
+    sigma = np.zeros(t.x_shape[0])
+    if t.n_initial:
+        held = t.form.control_derivative_rows(t.problem.n_muscles)
+        sigma[held] = np.asarray(solution.lam_g, dtype=float)[-t.n_initial :]
+    return sigma
 
 
 def costate(solution, *, sign: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -136,7 +157,8 @@ def initial_costate(solution, *, sign: float = 1.0) -> np.ndarray:
     lam = defect_multipliers(solution)
     if isinstance(tr, LegendreGaussRadau):
         c, _ = tr._matrices()
-        return sign * (c[0, 1:] @ lam[:, 0, :]) / h
+        sigma = initial_slope_multipliers(solution)
+        return sign * (c[0, 1:] @ lam[:, 0, :] + c[0, 0] * sigma) / h
     # Trapezoidal: node 0 has a control, a cost weight h/2 and path constraints.
     p, form = t.problem, t.form
     fn = point_function(p, form)

@@ -5,16 +5,18 @@ with w = [vec(X); vec(U)] and, at control point c, z_c = [x_c; u_c] (the
 states of that point and its controls), the point function gives
 q_c = [xdot_c; path_c] and cost_c, and
 
-    g = [A_X vec(X) + A_D vec(XDOT); vec(PATH)]        f = sum_c v_c cost_c
+    g = [L_def; vec(PATH); L_init],   L = A_X vec(X) + A_D vec(XDOT),
+    f = sum_c v_c cost_c
 
-where A_X and A_D are the transcription's constant (sparse) defect matrices
-and v the quadrature weights. Hence
+where A_X and A_D are the transcription's constant (sparse) matrices of the
+defects and of the initial-slope constraints (both linear in the states and
+their derivatives), and v the quadrature weights. Hence
 
 - the constraint Jacobian is A_X plus the per-point Jacobians dq_c/dz_c,
   scattered (the xdot rows through A_D) into the columns of z_c;
 - the Hessian of the Lagrangian ``lam_f f + lam_g' g`` is block diagonal:
   the per-point Hessians of ``lam_f v_c cost_c + mu_c' xdot_c + nu_c' path_c``
-  with mu = A_D' lam_defects and nu = lam_path, scattered into z_c's rows and
+  with mu = A_D' lam_L and nu = lam_path, scattered into z_c's rows and
   columns (different control points own different state columns, so the
   blocks do not overlap);
 - the gradient of f scatters v_c dcost_c/dz_c.
@@ -137,16 +139,18 @@ def compiled(d: PointDerivatives, cache: Path, flags: tuple[str, ...] = ("-O2",)
     )
 
 
-def _linear_maps(transcription, nx: int, ns: int, nc: int, h: float):
-    """(A_X, A_D) such that vec(defects) = A_X vec(X) + A_D vec(XDOT)."""
+def _linear_maps(transcription, nx: int, ns: int, nc: int, h: float, held=()):
+    """(A_X, A_D, number of defects) such that [vec(defects); initial slopes
+    of the state rows `held`] = A_X vec(X) + A_D vec(XDOT)."""
     xs = ca.MX.sym("X", nx, ns)
     xd = ca.MX.sym("XD", nx, nc)
-    d = ca.vec(transcription.defects(xs, xd, h))
+    defects = ca.vec(transcription.defects(xs, xd, h))
+    d = ca.vertcat(defects, transcription.initial_slopes(xs, xd, h, held))
     f = ca.Function(
         "defect_maps", [xs, xd], [ca.jacobian(d, ca.vec(xs)), ca.jacobian(d, ca.vec(xd))]
     )
     ax, ad = f(np.zeros((nx, ns)), np.zeros((nx, nc)))
-    return sp.csc_matrix(ax.sparse()), sp.csc_matrix(ad.sparse())
+    return sp.csc_matrix(ax.sparse()), sp.csc_matrix(ad.sparse()), int(defects.numel())
 
 
 def _unique_pattern(rows: np.ndarray, cols: np.ndarray, nrow: int):
@@ -163,12 +167,14 @@ def assemble(
     us: ca.MX,
     data: np.ndarray,
     h: float,
+    held=(),
     parallelization: str = "serial",
     threads: int = 1,
 ) -> dict[str, ca.Function]:
     """IPOPT's ``grad_f``, ``jac_g`` and ``hess_lag`` for the NLP of
     `transcription` over states `xs` (nx, ns) and controls `us` (nu, nc),
-    with per-point data (n_data, nc)."""
+    with per-point data (n_data, nc) and initial slopes held for the state
+    rows `held`."""
     nx, ns = xs.shape
     nu, nc = us.shape
     nz = nx + nu
@@ -178,11 +184,16 @@ def assemble(
     sel[:, :nx] = csi[:, None] * nx + np.arange(nx)[None, :]
     sel[:, nx:] = nx * ns + np.arange(nc)[:, None] * nu + np.arange(nu)[None, :]
     nw = nx * ns + nu * nc
-    a_x, a_d = _linear_maps(transcription, nx, ns, nc, h)
-    ndef = a_x.shape[0]
+    a_x, a_d, ndef = _linear_maps(transcription, nx, ns, nc, h, held)
     nq = d.jac_sparsity.size1()
     npath = nq - nx
-    ng = ndef + npath * nc
+    ng = a_x.shape[0] + npath * nc
+
+    def g_row(r):
+        """Row in g of row `r` of the linear maps (the initial slopes follow
+        the path constraints)."""
+        return np.where(r < ndef, r, r + npath * nc)
+
     weights = np.asarray(transcription.quadrature(ca.DM.eye(nc), h)).ravel()
 
     def mapped(f):
@@ -212,7 +223,7 @@ def assemble(
     ep = e[~is_xdot]
     prow = ndef + c_of[ep] * npath + (jr[k_of[ep]] - nx)
     ax = a_x.tocoo()
-    rows = np.concatenate([m1.row, prow, ax.row])
+    rows = np.concatenate([g_row(m1.row), prow, g_row(ax.row)])
     cols = np.concatenate([colsel[m1.col], colsel[ep], ax.col])
     nvar = m1.nnz + ep.size
     r_u, c_u, index = _unique_pattern(rows, cols, ng)
@@ -224,12 +235,8 @@ def assemble(
     jac_sp = ca.Sparsity.triplet(ng, nw, r_u.tolist(), c_u.tolist())
 
     q_all, jnz, cost_all, grad_all = mapped(d.jac)(xc, us, pdata)
-    g = ca.densify(
-        ca.vertcat(
-            ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :])),
-            ca.vec(q_all[nx:, :]),
-        )
-    )
+    lin = ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :]))
+    g = ca.densify(ca.vertcat(lin[:ndef], ca.vec(q_all[nx:, :]), lin[ndef:]))
     jac = ca.MX(jac_sp, ca.mtimes(ca.DM(k_jac), ca.vec(jnz)) + ca.DM(c_jac))
     jac_g = ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
 
@@ -244,8 +251,10 @@ def assemble(
     # ---- Hessian of the Lagrangian -----------------------------------------------
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", ng)
-    mu = ca.reshape(ca.mtimes(ca.DM(a_d.T.tocsc()), lam_g[:ndef]), nx, nc)
-    nu_ = ca.reshape(lam_g[ndef:], npath, nc)
+    end = ndef + npath * nc
+    lam_lin = ca.vertcat(lam_g[:ndef], lam_g[end:])
+    mu = ca.reshape(ca.mtimes(ca.DM(a_d.T.tocsc()), lam_lin), nx, nc)
+    nu_ = ca.reshape(lam_g[ndef:end], npath, nc)
     sigma = lam_f * ca.DM(weights).T
     hnz = mapped(d.hess)(xc, us, pdata, sigma, ca.vertcat(mu, nu_))
     hr, hc = (np.asarray(v, dtype=np.int64) for v in d.hess_sparsity.get_triplet())

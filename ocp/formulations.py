@@ -53,6 +53,11 @@ class Formulation:
             return None
         return "u_f" if self.contraction_state == "tendon_force" else "u_v"
 
+    def control_derivative_rows(self, m: int) -> np.ndarray:
+        """Rows of the per-instant states (2M) whose derivative is a control
+        (the implicit formulations' contraction states)."""
+        return np.arange(m, 2 * m) if self.implicit else np.arange(0)
+
     def state_names(self) -> tuple[str, str]:
         return ("activation", self.contraction_state)
 

@@ -86,7 +86,12 @@ class Transcribed:
         x_shape, u_shape: (rows, columns) of the state and control matrices.
         state_times, control_times: Grids [s].
         lbx, ubx: Variable bounds (flattened like ``nlp['x']``).
-        n_defects: Number of defect constraints (they come first in g).
+        n_defects: Number of defect constraints (they come first in g, then
+            the path constraints, then the initial-slope constraints).
+        n_initial: Number of initial-slope constraints (the last rows of g;
+            :meth:`~mrsolve.ocp.transcription.Transcription.initial_slopes`).
+        free_start: Whether the initial state is left free (see
+            :func:`transcribe`).
         parts: What :func:`nlpsol_options` needs to assemble the derivatives:
             the per-instant function, the state and control symbols, the
             per-point data and the mesh step.
@@ -103,6 +108,8 @@ class Transcribed:
     lbx: np.ndarray
     ubx: np.ndarray
     n_defects: int
+    n_initial: int = 0
+    free_start: bool = True
     parts: dict = field(default_factory=dict)
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,9 +126,15 @@ class Transcribed:
 
 
 def transcribe(
-    problem: MuscleRedundancyProblem, form: Formulation, transcription: Transcription
+    problem: MuscleRedundancyProblem,
+    form: Formulation,
+    transcription: Transcription,
+    free_start: bool = True,
 ) -> Transcribed:
-    """Build the NLP."""
+    """Build the NLP. With `free_start` (the initial state left to the
+    optimizer) the initial slopes of the states whose derivative is a
+    control are held (:meth:`Transcription.initial_slopes`); with the initial
+    state imposed there is no such freedom to remove."""
     fn = point_function(problem, form)
     t0, t1 = problem.solve_t0, problem.solve_t1
     h = (t1 - t0) / transcription.intervals
@@ -135,7 +148,9 @@ def transcribe(
     mapped = fn.map(nc)
     xdot, path, cost = mapped(xs[:, transcription.control_state_index()], us, p)
     defects = transcription.defects(xs, xdot, h)
-    g = ca.vertcat(ca.vec(defects), ca.vec(path))
+    held = form.control_derivative_rows(problem.n_muscles) if free_start else np.arange(0)
+    initial = transcription.initial_slopes(xs, xdot, h, held)
+    g = ca.vertcat(ca.vec(defects), ca.vec(path), initial)
     f = transcription.quadrature(cost, h)
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     x_lo, x_hi, u_lo, u_hi = bounds(problem, form)
@@ -153,7 +168,9 @@ def transcribe(
         lbx,
         ubx,
         int(defects.numel()),
-        {"fn": fn, "xs": xs, "us": us, "data": np.asarray(p), "h": h},
+        int(initial.numel()),
+        free_start,
+        {"fn": fn, "xs": xs, "us": us, "data": np.asarray(p), "h": h, "held": held},
     )
 
 
@@ -241,6 +258,7 @@ def nlpsol_options(t: Transcribed, options: SolverOptions) -> dict:
             t.parts["us"],
             t.parts["data"],
             t.parts["h"],
+            t.parts["held"],
             "thread" if threads > 1 else "serial",
             threads,
         )
@@ -284,7 +302,7 @@ def solve(
         else make(transcription, intervals, degree)
     )
     started = time.perf_counter()
-    t = transcribe(problem, form, tr)
+    t = transcribe(problem, form, tr, free_start=fixed_initial_state is None)
     parts = blocks(problem) if options.decompose else ()
     solver = None
     if len(parts) <= 1:
@@ -319,7 +337,7 @@ def _solve_blocks(t, parts, options, w0, lbx, ubx, name, build) -> Solution:
                 flush=True,
             )
         begun = time.perf_counter()
-        tb = transcribe(sub, t.form, t.transcription)
+        tb = transcribe(sub, t.form, t.transcription, free_start=t.free_start)
         solver = ca.nlpsol(f"mrsolve_block{number}", "ipopt", tb.nlp, nlpsol_options(tb, options))
         build += time.perf_counter() - begun
         iw, ig = variable_index(t, block), constraint_index(t, block)

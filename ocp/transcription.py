@@ -7,7 +7,11 @@ quadrature:
 - ``lgr``: Legendre-Gauss-Radau collocation of degree d (the paper's: d = 3)
   on N equal mesh intervals. States at the interval starts and the d Radau
   points of each interval (the last one is the next interval's start);
-  controls, dynamics and path constraints at the Radau points.
+  controls, dynamics and path constraints at the Radau points. The initial
+  time is not a Radau point: where a state's derivative is a control (the
+  implicit formulations' u_F and u_v, which have no cost), the slope of the
+  collocation polynomial at t0 is held to the derivative at the first Radau
+  point (:meth:`Transcription.initial_slopes`).
 - ``trapezoidal``: states and controls at the N + 1 mesh points.
 """
 
@@ -54,6 +58,12 @@ class Transcription:
         """Defect constraints (= 0) from states x (nx, n_states) and state
         derivatives at the control points xdot (nx, n_controls); h [s]."""
         raise NotImplementedError
+
+    def initial_slopes(self, x: ca.MX, xdot: ca.MX, h: float, rows) -> ca.MX:
+        """Constraints (= 0) tying the initial state rows `rows` to the
+        dynamics where the initial time is not a control point (none here).
+        Arguments as :meth:`defects`."""
+        return ca.MX(0, 1)
 
     def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
         """Integral over the horizon of a (1, n_controls) integrand [.. s]."""
@@ -121,6 +131,32 @@ class LegendreGaussRadau(Transcription):
         deriv = ca.mtimes(stacked, ca.DM(c[:, 1:])) / h  # (n*nx, d)
         xd = ca.vertcat(*[xdot[:, k * d : (k + 1) * d] for k in range(n)])
         return deriv - xd
+
+    def initial_slopes(self, x: ca.MX, xdot: ca.MX, h: float, rows) -> ca.MX:
+        """Slope of the first interval's polynomial at t0 minus the state
+        derivative at the first Radau point, for the state rows `rows`.
+
+        The initial state is at no Radau point, so nothing but the first
+        interval's polynomial ties it. For a state whose derivative is a
+        control without cost (u_F, u_v) the optimum exploits that: a
+        spurious transient in the first interval (gait10dof18musc right
+        leg, 25 intervals: tendon-force slopes at t0 up to 628 /s, 315 /s
+        from s_F u_F at tau_1, objective 0.3238 instead of 0.3247), and the
+        direction is so weakly determined (an inactive muscle's initial
+        tendon force changes the cost only through a f_V) that IPOPT needs
+        Hessian regularisation and wanders along it (gait2392, 43 muscles,
+        50 intervals: 74 iterations; 32 with the initial state fixed at the
+        optimum). Holding the initial slope to the first point's
+        derivative (the control held over [t0, tau_1]) removes that
+        freedom; the constraint is linear and consistent with any smooth
+        solution as h -> 0.
+        """
+        rows = list(rows)
+        if not rows:
+            return ca.MX(0, 1)
+        c, _ = self._matrices()
+        slope = ca.mtimes(x[rows, : self.degree + 1], ca.DM(c[:, 0])) / h
+        return slope - xdot[rows, 0]
 
     def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
         _, w = self._matrices()

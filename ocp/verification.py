@@ -319,7 +319,8 @@ class _FixedStart:
         transcription: Transcription,
         options: SolverOptions,
     ):
-        self.t = transcribe(problem, form, transcription)
+        # The initial state is imposed: no initial slopes to hold.
+        self.t = transcribe(problem, form, transcription, free_start=False)
         base = SolverOptions(
             tolerance=RESOLVE_TOLERANCE,
             max_iterations=options.max_iterations,

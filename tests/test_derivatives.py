@@ -1,0 +1,134 @@
+"""The assembled exact derivatives (:mod:`mrsolve.ocp.derivatives`) against
+CasADi's differentiation of the whole NLP graph, and the initial-slope
+constraints of the implicit formulations.
+
+- for every formulation and both transcriptions, on gait10dof18musc's right
+  leg (9 muscles, 12 intervals), at a random point near the hot guess with
+  random multipliers:
+  the objective, its gradient, the constraints, their Jacobian and the
+  Hessian of the Lagrangian equal CasADi's (same sparsity pattern up to
+  explicit zeros);
+- the implicit formulations' LGR NLP has one initial-slope row per
+  contraction state and none for activations; explicit formulations, the
+  trapezoidal rule (which collocates at t0) and an imposed initial state
+  have none;
+- at the solution (formulation 3, 25 intervals) the slope of the first
+  interval's tendon-force polynomial at t0 equals s_F u_F at the first Radau
+  point (without the constraint the optimum has a spurious initial transient
+  there: slopes up to 628 normalized force per second, 315 from s_F u_F).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from mrsolve.kinematics.pipeline import load_motion
+from mrsolve.ocp.derivatives import assemble, point_derivatives
+from mrsolve.ocp.examples import example
+from mrsolve.ocp.formulations import formulation
+from mrsolve.ocp.guess import initial_guess
+from mrsolve.ocp.problem import build_problem
+from mrsolve.ocp.solver import SolverOptions, solve, transcribe
+from mrsolve.ocp.transcription import make
+
+COORDS = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+INTERVALS = 12
+#: Same derivatives by two routes (per-point SX derivatives scattered, and
+#: CasADi's sweeps over the MX graph): round-off relative to the largest
+#: entry.
+SAME_DERIVATIVE_RTOL = 1e-9
+#: Initial-slope constraint at an IPOPT solution (constr_viol_tol 1e-6
+#: scaled): |slope - s_F u_F| in normalized force per second.
+SLOPE_TOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def problem():
+    ex = example("gait10dof18musc")
+    motion = load_motion(ex.path("model"), ex.path("ik"))
+    return build_problem(motion, COORDS, ex.t0, ex.t1, loads=ex.path("loads"))
+
+
+def _casadi_functions(t):
+    w, f, g = t.nlp["x"], t.nlp["f"], t.nlp["g"]
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", g.numel())
+    lag = lam_f * f + ca.dot(lam_g, g)
+    return ca.Function(
+        "reference",
+        [w, lam_f, lam_g],
+        [f, ca.gradient(f, w), g, ca.jacobian(g, w), ca.triu(ca.hessian(lag, w)[0])],
+    )
+
+
+def _dense(m) -> np.ndarray:
+    return np.asarray(ca.DM(m).full())
+
+
+@pytest.mark.parametrize("transcription", ["lgr", "trapezoidal"])
+@pytest.mark.parametrize("number", [1, 2, 3, 4])
+def test_assembled_equals_casadi(problem, number, transcription):
+    t = transcribe(problem, formulation(number), make(transcription, INTERVALS))
+    parts = t.parts
+    fns = assemble(
+        point_derivatives(parts["fn"]),
+        t.transcription,
+        parts["xs"],
+        parts["us"],
+        parts["data"],
+        parts["h"],
+        parts["held"],
+    )
+    rng = np.random.default_rng(number)
+    # Near the hot guess: a plausible point, where the explicit formulations'
+    # inverse force-velocity curve is finite (far from it CasADi's reverse
+    # sweep gives 0 * inf = NaN for derivatives that are structurally 0).
+    w = initial_guess(t, "hot") * rng.uniform(0.99, 1.01, t.lbx.size) + rng.normal(
+        0.0, 1e-3, t.lbx.size
+    )
+    w = np.clip(w, t.lbx, t.ubx)
+    ng = t.nlp["g"].numel()
+    lam_g = rng.normal(size=ng)
+    f_ref, grad_ref, g_ref, jac_ref, hess_ref = (
+        _dense(v) for v in _casadi_functions(t)(w, 0.7, lam_g)
+    )
+    f, grad = (_dense(v) for v in fns["grad_f"](w, []))
+    g, jac = (_dense(v) for v in fns["jac_g"](w, []))
+    hess = _dense(fns["hess_lag"](w, [], 0.7, lam_g))
+
+    def close(a, b):
+        scale = max(np.abs(b).max(), 1.0)
+        return np.abs(a - b).max() <= SAME_DERIVATIVE_RTOL * scale
+
+    assert close(f, f_ref) and close(grad.ravel(), grad_ref.ravel())
+    assert close(g.ravel(), g_ref.ravel())
+    assert jac.shape == jac_ref.shape and close(jac, jac_ref)
+    assert hess.shape == hess_ref.shape and close(np.triu(hess), hess_ref)
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4])
+def test_initial_slope_rows(problem, number):
+    form = formulation(number)
+    m = problem.n_muscles
+    lgr = transcribe(problem, form, make("lgr", INTERVALS))
+    trap = transcribe(problem, form, make("trapezoidal", INTERVALS))
+    assert lgr.n_initial == (m if form.implicit else 0)
+    assert list(form.control_derivative_rows(m)) == (list(range(m, 2 * m)) if form.implicit else [])
+    assert trap.n_initial == 0
+    # With the initial state imposed (the costate check) nothing is held.
+    assert transcribe(problem, form, make("lgr", INTERVALS), free_start=False).n_initial == 0
+
+
+def test_initial_slope_held_at_the_solution(problem):
+    sol = solve(problem, intervals=25, options=SolverOptions(verbose=False))
+    assert sol.converged
+    m = problem.n_muscles
+    t = sol.transcribed
+    tr = t.transcription
+    c, _ = tr._matrices()
+    h = (problem.solve_t1 - problem.solve_t0) / tr.intervals
+    x, u = t.split(sol.w)
+    slope = x[m:, : tr.degree + 1] @ c[:, 0] / h
+    held = problem.tendon_force_scale * u[m : 2 * m, 0]
+    assert np.abs(slope - held).max() < SLOPE_TOL
