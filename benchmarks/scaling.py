@@ -1,7 +1,7 @@
 """How mrsolve's solve time and memory grow with the mesh and the muscles.
 
     python benchmarks/scaling.py [--intervals 50,100,200,400] [--muscles 9,18,43,92]
-        [--fixed-intervals 50] [--out FILE.md] [--timeout 900]
+        [--fixed-intervals 50] [--repeats 3] [--out FILE.md] [--timeout 900]
 
 Two sweeps, each run in a fresh process (``benchmarks/mrsolve_worker.py``)
 so that its peak resident memory (``getrusage`` ``ru_maxrss``: native
@@ -25,8 +25,11 @@ slowest block, and of all blocks together), IPOPT time per iteration (of
 all blocks together), peak memory, and the growth exponents fitted by least squares on
 log-log axes, of the solve time (build + IPOPT), of the time per iteration
 and of the peak memory above the baseline (a process that reads the model and
-motion and builds the problem without solving it). Each run is capped at
-``--timeout`` seconds.
+motion and builds the problem without solving it). Each point is run
+``--repeats`` times (fresh processes; IPOPT's iterates are the same each
+time) and reported by the run of median solve time, with the range of the
+solve times: single timings of these second-long solves move by up to ~25 %
+with the machine's state. Each run is capped at ``--timeout`` seconds.
 """
 
 from __future__ import annotations
@@ -107,13 +110,27 @@ def exponent(x, y) -> float:
     return float(np.polyfit(x, y, 1)[0])
 
 
-def sweep(label: str, runs: list[tuple[int, int]], root: Path, timeout: float, baseline: float):
+def sweep(
+    label: str,
+    runs: list[tuple[int, int]],
+    root: Path,
+    timeout: float,
+    baseline: float,
+    repeats: int = 1,
+):
     rows = []
     for muscles, intervals in runs:
-        r = run_one(_spec(muscles, intervals, root / f"{label}_{muscles}m_{intervals}n"), timeout)
-        if r is None:
+        results = []
+        for k in range(max(repeats, 1)):
+            folder = root / f"{label}_{muscles}m_{intervals}n_{k}"
+            r = run_one(_spec(muscles, intervals, folder), timeout)
+            if r is not None:
+                results.append(r)
+        if not results:
             print(f"  {muscles} muscles, {intervals} intervals: no result within {timeout:.0f} s")
             continue
+        times = sorted(x["wall_build"] + x["wall_solve"] for x in results)
+        r = sorted(results, key=lambda x: x["wall_build"] + x["wall_solve"])[len(results) // 2]
         solve = r["wall_build"] + r["wall_solve"]
         row = {
             "muscles": len(r["muscles"]),
@@ -129,12 +146,15 @@ def sweep(label: str, runs: list[tuple[int, int]], root: Path, timeout: float, b
             "rss": r["max_rss_mb"],
             "rss_above": max(r["max_rss_mb"] - baseline, 1e-3),
             "status": r["status"],
+            "spread": (times[0], times[-1]),
+            "repeats": len(results),
         }
         rows.append(row)
         print(
             f"  {row['muscles']} muscles, {intervals} intervals: {row['status']}, "
             f"{row['iterations']} it, build {row['build']:.2f} s, IPOPT {row['ipopt']:.2f} s, "
-            f"{row['rss']:.0f} MB",
+            f"{row['rss']:.0f} MB (solve {times[0]:.2f}-{times[-1]:.2f} s, "
+            f"{len(results)} runs)",
             flush=True,
         )
     return rows
@@ -144,15 +164,17 @@ def table(title: str, key: str, rows: list[dict]) -> str:
     lines = [
         f"### {title}",
         "",
-        "| muscles | blocks | intervals | NLP variables | build [s] | IPOPT [s] | iterations "
-        "(all blocks) | IPOPT per iteration [ms] | peak RSS [MB] | above baseline [MB] | "
-        "status |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| muscles | blocks | intervals | NLP variables | build [s] | IPOPT [s] | solve range "
+        "[s] | iterations (all blocks) | IPOPT per iteration [ms] | peak RSS [MB] | above "
+        "baseline [MB] | status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['muscles']} | {r['blocks']} | {r['intervals']} | {r['variables']} | "
-            f"{r['build']:.2f} | {r['ipopt']:.2f} | {r['iterations']} ({r['iterations_total']}) | "
+            f"{r['build']:.2f} | {r['ipopt']:.2f} | "
+            f"{r['spread'][0]:.2f}-{r['spread'][1]:.2f} ({r['repeats']}) | "
+            f"{r['iterations']} ({r['iterations_total']}) | "
             f"{1000 * r['per_iteration']:.1f} | "
             f"{r['rss']:.0f} | {r['rss_above']:.0f} | {r['status']} |"
         )
@@ -175,6 +197,7 @@ def main() -> None:
     ap.add_argument("--muscles", default="9,18,43,92")
     ap.add_argument("--fixed-intervals", type=int, default=50)
     ap.add_argument("--timeout", type=float, default=900.0, help="cap of each run [s]")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per point (median reported)")
     ap.add_argument("--out", default=None, help="also write the tables to this markdown file")
     ap.add_argument("--keep", default=None, help="keep the runs' files in this folder")
     a = ap.parse_args()
@@ -186,9 +209,9 @@ def main() -> None:
     n_runs = [(9, int(n)) for n in a.intervals.split(",")]
     m_runs = [(int(m), a.fixed_intervals) for m in a.muscles.split(",")]
     print("mesh intervals, 9 muscles:")
-    rows_n = sweep("intervals", n_runs, root, a.timeout, baseline)
+    rows_n = sweep("intervals", n_runs, root, a.timeout, baseline, a.repeats)
     print(f"muscles, {a.fixed_intervals} intervals:")
-    rows_m = sweep("muscles", m_runs, root, a.timeout, baseline)
+    rows_m = sweep("muscles", m_runs, root, a.timeout, baseline, a.repeats)
     text = "\n".join(
         [
             table("Mesh intervals (gait10dof18musc right leg, 9 muscles)", "intervals", rows_n),
