@@ -28,7 +28,22 @@ from .problem import MuscleRedundancyProblem
 from .solution import SUCCESS, Solution
 from .transcription import Transcription, make
 
-__all__ = ["SolverOptions", "Transcribed", "transcribe", "nlpsol_options", "solve"]
+__all__ = [
+    "SolverOptions",
+    "Transcribed",
+    "transcribe",
+    "nlpsol_options",
+    "solve",
+    "start_violation",
+    "BADLY_SCALED_START",
+]
+
+#: A start whose largest constraint value exceeds this gets MUMPS's
+#: row/column scaling (``SolverOptions.mumps_scaling="auto"``): the paper's
+#: guesses give 1e1-2e3 for formulations 3 and 4 on gait10dof18musc and 3
+#: (and 4 hot) on gait2392, ~6e12 for formulation 4 from the arbitrary guess on
+#: gait2392 and 1e6-1e137 in the explicit formulations' defects.
+BADLY_SCALED_START = 1e6
 
 
 @dataclass(frozen=True)
@@ -57,6 +72,9 @@ class SolverOptions:
             h (``obj_scaling_factor`` 1/h): the quadrature of the cost then
             has gradients of order one per instant on every mesh, so IPOPT's
             tolerance means the same whatever the number of intervals.
+        mumps_scaling: ``auto`` (MUMPS's row/column scaling only when the
+            start's largest constraint value exceeds
+            :data:`BADLY_SCALED_START`), ``on`` or ``off``.
         decompose: Solve the independent blocks of the problem
             (:mod:`mrsolve.ocp.blocks`: e.g. the two legs) one after the
             other instead of all at once (same optimum).
@@ -73,6 +91,7 @@ class SolverOptions:
     threads: int = 1
     scale_objective: bool = True
     decompose: bool = True
+    mumps_scaling: str = "auto"
     extra: dict = field(default_factory=dict)
 
 
@@ -179,9 +198,29 @@ def objective_scale(t: Transcribed) -> float:
     return 1.0 / ((t.problem.solve_t1 - t.problem.solve_t0) / t.transcription.intervals)
 
 
-def _ipopt(options: SolverOptions, t: Transcribed | None = None) -> dict:
+def start_violation(t: Transcribed, w0: np.ndarray) -> float:
+    """Largest absolute constraint value of `t`'s NLP at `w0` (mixed units:
+    defects in state units per second, moments in N m, normalized forces)."""
+    g = ca.Function("start_violation", [t.nlp["x"]], [t.nlp["g"]])
+    values = np.asarray(g(w0)).ravel()
+    return float(np.abs(values).max()) if values.size else 0.0
+
+
+def _mumps_scaling(options: SolverOptions, t: Transcribed | None, w0) -> int:
+    """MUMPS ICNTL(8) for this solve: 0 (none) or 8 (iterative row and
+    column scaling), by ``options.mumps_scaling``."""
+    if options.mumps_scaling == "on":
+        return 8
+    if options.mumps_scaling == "off" or t is None or w0 is None:
+        return 0
+    if options.mumps_scaling != "auto":
+        raise ValueError(f"mumps_scaling must be auto, on or off, got {options.mumps_scaling!r}")
+    return 8 if start_violation(t, w0) > BADLY_SCALED_START else 0
+
+
+def _ipopt(options: SolverOptions, t: Transcribed | None = None, w0=None) -> dict:
     """``nlpsol`` options of IPOPT (objective scaled for `t`, if given and
-    ``options.scale_objective``)."""
+    ``options.scale_objective``; MUMPS scaling chosen for the start `w0`)."""
     ipopt = {
         "tol": options.tolerance,
         "max_iter": options.max_iterations,
@@ -216,7 +255,21 @@ def _ipopt(options: SolverOptions, t: Transcribed | None = None) -> dict:
         # the simple model's F1/F3/F4 from both guesses and gait2392 F3
         # keep their iteration counts and optima.
         ipopt["mumps_permuting_scaling"] = 0
-        ipopt["mumps_scaling"] = 0
+        # ... except from a start so far from feasible that the KKT matrix
+        # spans ~1e12 (formulation 4 from the paper's arbitrary guess on
+        # gait2392: fiber lengths of 1 stretch tendons to forces of 1e12
+        # F_M0). There, unscaled, MUMPS delays ~41,600 of its pivots (686
+        # normally), its largest front grows 221 -> 809 and a factorization
+        # takes 0.3 s instead of 0.02 s; with its iterative row/column
+        # scaling (ICNTL(8) = 8) that solve (50 intervals, 162 iterations)
+        # takes 14.6 s instead of 85 s, same iterates. On ordinary starts
+        # (constraint values 1e1-2e3: formulations 3 and 4 from the
+        # paper's guesses on gait10dof18musc, 3 on gait2392) the scaling
+        # costs 5-15 % and is off. The explicit formulations' starts have
+        # defects of 1e6-1e137 (the inverse force-velocity curve of weakly
+        # active muscles) and get it: simple model F1 arbitrary 3.80 -> 3.95
+        # s, F2 hot 2.26 -> 2.46 s, same iterates.
+        ipopt["mumps_scaling"] = _mumps_scaling(options, t, w0)
     if t is not None and options.scale_objective:
         ipopt["obj_scaling_factor"] = objective_scale(t)
     ipopt.update(options.extra)
@@ -234,10 +287,11 @@ def _ipopt(options: SolverOptions, t: Transcribed | None = None) -> dict:
     }
 
 
-def nlpsol_options(t: Transcribed, options: SolverOptions) -> dict:
-    """``nlpsol`` options for `t`: :func:`_ipopt`'s, plus the assembled
-    derivative functions unless ``options.derivatives == "casadi"``."""
-    opts = _ipopt(options, t)
+def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None = None) -> dict:
+    """``nlpsol`` options for `t` started from `w0`: :func:`_ipopt`'s, plus
+    the assembled derivative functions unless ``options.derivatives ==
+    "casadi"``."""
+    opts = _ipopt(options, t, w0)
     if options.derivatives == "casadi" or not t.parts:
         return opts
     if options.derivatives != "assembled":
@@ -303,13 +357,15 @@ def solve(
     )
     started = time.perf_counter()
     t = transcribe(problem, form, tr, free_start=fixed_initial_state is None)
-    parts = blocks(problem) if options.decompose else ()
-    solver = None
-    if len(parts) <= 1:
-        solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, nlpsol_options(t, options))
     build = time.perf_counter() - started
     name = guess if isinstance(guess, str) else "warm start"
     w0 = guess if isinstance(guess, np.ndarray) else initial_guess(t, guess)
+    started = time.perf_counter()
+    parts = blocks(problem) if options.decompose else ()
+    solver = None
+    if len(parts) <= 1:
+        solver = ca.nlpsol("mrsolve", "ipopt", t.nlp, nlpsol_options(t, options, w0))
+    build += time.perf_counter() - started
     lbx, ubx = t.lbx.copy(), t.ubx.copy()
     if fixed_initial_state is not None:
         nx = t.x_shape[0]
@@ -338,9 +394,10 @@ def _solve_blocks(t, parts, options, w0, lbx, ubx, name, build) -> Solution:
             )
         begun = time.perf_counter()
         tb = transcribe(sub, t.form, t.transcription, free_start=t.free_start)
-        solver = ca.nlpsol(f"mrsolve_block{number}", "ipopt", tb.nlp, nlpsol_options(tb, options))
-        build += time.perf_counter() - begun
         iw, ig = variable_index(t, block), constraint_index(t, block)
+        opts = nlpsol_options(tb, options, w0[iw])
+        solver = ca.nlpsol(f"mrsolve_block{number}", "ipopt", tb.nlp, opts)
+        build += time.perf_counter() - begun
         begun = time.perf_counter()
         res = solver(x0=w0[iw], lbx=lbx[iw], ubx=ubx[iw], lbg=0.0, ubg=0.0)
         took = time.perf_counter() - begun
