@@ -209,12 +209,12 @@ def start_violation(t: Transcribed, w0: np.ndarray) -> float:
 def _mumps_scaling(options: SolverOptions, t: Transcribed | None, w0) -> int:
     """MUMPS ICNTL(8) for this solve: 0 (none) or 8 (iterative row and
     column scaling), by ``options.mumps_scaling``."""
+    if options.mumps_scaling not in ("auto", "on", "off"):
+        raise ValueError(f"mumps_scaling must be auto, on or off, got {options.mumps_scaling!r}")
     if options.mumps_scaling == "on":
         return 8
     if options.mumps_scaling == "off" or t is None or w0 is None:
         return 0
-    if options.mumps_scaling != "auto":
-        raise ValueError(f"mumps_scaling must be auto, on or off, got {options.mumps_scaling!r}")
     return 8 if start_violation(t, w0) > BADLY_SCALED_START else 0
 
 

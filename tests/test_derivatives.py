@@ -23,14 +23,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.ocp.derivatives import assemble, point_derivatives
-from mrsolve.ocp.examples import example
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.guess import initial_guess
-from mrsolve.ocp.problem import build_problem
 from mrsolve.ocp.solver import SolverOptions, solve, transcribe
 from mrsolve.ocp.transcription import make
+from shared_data import example_problem
 
 COORDS = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
 INTERVALS = 12
@@ -45,9 +43,7 @@ SLOPE_TOL = 1e-5
 
 @pytest.fixture(scope="module")
 def problem():
-    ex = example("gait10dof18musc")
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    return build_problem(motion, COORDS, ex.t0, ex.t1, loads=ex.path("loads"))
+    return example_problem("gait10dof18musc", COORDS)
 
 
 def _casadi_functions(t):

@@ -16,11 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mrsolve.kinematics.pipeline import load_motion
-from mrsolve.ocp.examples import example
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.guess import initial_guess
-from mrsolve.ocp.problem import build_problem
 from mrsolve.ocp.solver import (
     BADLY_SCALED_START,
     SolverOptions,
@@ -29,21 +26,16 @@ from mrsolve.ocp.solver import (
     transcribe,
 )
 from mrsolve.ocp.transcription import make
+from shared_data import example_problem
 
 INTERVALS = 10
 #: Ordinary starts stay this far below the threshold (seen: 12 to 1.6e3).
 MARGIN = 1e2
 
 
-def _problem(name):
-    ex = example(name)
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    return build_problem(motion, ex.coordinates, ex.t0, ex.t1, loads=ex.path("loads"))
-
-
 @pytest.fixture(scope="module")
 def simple():
-    return _problem("gait10dof18musc")
+    return example_problem("gait10dof18musc")
 
 
 def _scaling(t, w0, **kw):
@@ -69,7 +61,7 @@ def test_explicit_starts_are_scaled(simple, number, guess):
 
 
 def test_formulation_4_arbitrary_on_gait2392_is_scaled():
-    t = transcribe(_problem("gait2392"), formulation(4), make("lgr", INTERVALS))
+    t = transcribe(example_problem("gait2392"), formulation(4), make("lgr", INTERVALS))
     w0 = initial_guess(t, "arbitrary")
     assert start_violation(t, w0) > 1e3 * BADLY_SCALED_START
     assert _scaling(t, w0) == 8

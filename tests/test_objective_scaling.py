@@ -11,12 +11,10 @@
 from __future__ import annotations
 
 import pytest
-from mrsolve.kinematics.pipeline import load_motion
-from mrsolve.ocp.examples import example
 from mrsolve.ocp.formulations import formulation
-from mrsolve.ocp.problem import build_problem
 from mrsolve.ocp.solver import SolverOptions, nlpsol_options, objective_scale, solve, transcribe
 from mrsolve.ocp.transcription import make
+from shared_data import example_problem
 
 #: Relative distance of the default solve's objective (IPOPT tol 1e-6) from
 #: the tol-1e-10 optimum of the same NLP. Seen: 4.6e-6 (50 intervals) and
@@ -29,9 +27,7 @@ REFERENCE_TOLERANCE = 1e-10
 
 @pytest.fixture(scope="module")
 def problem():
-    ex = example("gait10dof18musc")
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    return build_problem(motion, ex.coordinates, ex.t0, ex.t1, loads=ex.path("loads"))
+    return example_problem("gait10dof18musc")
 
 
 def test_option_reaches_ipopt(problem):
