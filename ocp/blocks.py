@@ -115,8 +115,7 @@ def constraint_index(t, block: Block) -> np.ndarray:
     nx = t.x_shape[0]
     n_path = t.nlp["g"].numel() - t.n_defects - t.n_initial
     per_point = t.problem.n_coordinates + (t.problem.n_muscles if t.form.implicit else 0)
-    held = t.form.control_derivative_rows(t.problem.n_muscles)[: t.n_initial]
-    initial = np.searchsorted(held, x[np.isin(x, held)])
+    initial = np.searchsorted(t.held, x[np.isin(x, t.held)])
     return np.r_[
         _grid(x, t.n_defects // nx, nx),
         _grid(path, n_path // per_point, per_point, t.n_defects),

@@ -116,8 +116,7 @@ def initial_slope_multipliers(solution) -> np.ndarray:
     t = solution.transcribed
     sigma = np.zeros(t.x_shape[0])
     if t.n_initial:
-        held = t.form.control_derivative_rows(t.problem.n_muscles)
-        sigma[held] = np.asarray(solution.lam_g, dtype=float)[-t.n_initial :]
+        sigma[t.held] = np.asarray(solution.lam_g, dtype=float)[-t.n_initial :]
     return sigma
 
 

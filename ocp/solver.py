@@ -107,7 +107,8 @@ class Transcribed:
         lbx, ubx: Variable bounds (flattened like ``nlp['x']``).
         n_defects: Number of defect constraints (they come first in g, then
             the path constraints, then the initial-slope constraints).
-        n_initial: Number of initial-slope constraints (the last rows of g;
+        held: State rows whose initial slope is held (one constraint each,
+            the last rows of g;
             :meth:`~mrsolve.ocp.transcription.Transcription.initial_slopes`).
         free_start: Whether the initial state is left free (see
             :func:`transcribe`).
@@ -127,9 +128,14 @@ class Transcribed:
     lbx: np.ndarray
     ubx: np.ndarray
     n_defects: int
-    n_initial: int = 0
+    held: np.ndarray = field(default_factory=lambda: np.arange(0))
     free_start: bool = True
     parts: dict = field(default_factory=dict)
+
+    @property
+    def n_initial(self) -> int:
+        """Number of initial-slope constraints."""
+        return int(self.held.size)
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (nx, ns) and controls (nu, nc) from the NLP vector."""
@@ -167,7 +173,11 @@ def transcribe(
     mapped = fn.map(nc)
     xdot, path, cost = mapped(xs[:, transcription.control_state_index()], us, p)
     defects = transcription.defects(xs, xdot, h)
-    held = form.control_derivative_rows(problem.n_muscles) if free_start else np.arange(0)
+    held = (
+        form.control_derivative_rows(problem.n_muscles)
+        if free_start and not transcription.collocates_start
+        else np.arange(0)
+    )
     initial = transcription.initial_slopes(xs, xdot, h, held)
     g = ca.vertcat(ca.vec(defects), ca.vec(path), initial)
     f = transcription.quadrature(cost, h)
@@ -187,9 +197,9 @@ def transcribe(
         lbx,
         ubx,
         int(defects.numel()),
-        int(initial.numel()),
+        held,
         free_start,
-        {"fn": fn, "xs": xs, "us": us, "data": np.asarray(p), "h": h, "held": held},
+        {"fn": fn, "xs": xs, "us": us, "data": np.asarray(p), "h": h},
     )
 
 
@@ -312,7 +322,7 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
             t.parts["us"],
             t.parts["data"],
             t.parts["h"],
-            t.parts["held"],
+            t.held,
             "thread" if threads > 1 else "serial",
             threads,
         )

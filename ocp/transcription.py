@@ -42,6 +42,10 @@ class Transcription:
     intervals: int
 
     name = "base"
+    #: Whether the initial time is a control point (dynamics and path
+    #: constraints hold there); if not, :meth:`initial_slopes` ties the
+    #: initial state of the rows that need it.
+    collocates_start = True
 
     def state_times(self, t0: float, t1: float) -> np.ndarray:
         raise NotImplementedError
@@ -80,6 +84,7 @@ class LegendreGaussRadau(Transcription):
 
     degree: int = 3
     name = "lgr"
+    collocates_start = False
 
     def _tau(self) -> np.ndarray:
         return np.array([0.0, *ca.collocation_points(self.degree, "radau")])

@@ -74,7 +74,7 @@ def test_assembled_equals_casadi(problem, number, transcription):
         parts["us"],
         parts["data"],
         parts["h"],
-        parts["held"],
+        t.held,
     )
     rng = np.random.default_rng(number)
     # Near the hot guess: a plausible point, where the explicit formulations'
