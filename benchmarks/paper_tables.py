@@ -27,14 +27,26 @@ from mrsolve.ocp.solver import SolverOptions, solve
 # per (table, guess, formulation); None where it did not converge.
 PAPER = {
     ("gait10dof18musc", 0.01): {
-        "hot": {1: (0.3339, 0.0024, 15), 2: (0.3378, 0.0044, 193), 3: (0.3336, 0.0024, 13),
-                4: (0.3385, 0.0026, 22)},
-        "arbitrary": {1: (0.3339, 0.0024, 27), 2: None, 3: (0.3339, 0.0024, 7),
-                      4: (0.3385, 0.0026, 45)},
+        "hot": {
+            1: (0.3339, 0.0024, 15),
+            2: (0.3378, 0.0044, 193),
+            3: (0.3336, 0.0024, 13),
+            4: (0.3385, 0.0026, 22),
+        },
+        "arbitrary": {
+            1: (0.3339, 0.0024, 27),
+            2: None,
+            3: (0.3339, 0.0024, 7),
+            4: (0.3385, 0.0026, 45),
+        },
     },
     ("gait2392", 0.01): {
-        "hot": {1: (0.9600, 0.0021, 1727), 2: None, 3: (0.9590, 0.020, 1937),
-                4: (0.957, 0.0020, 1389)},
+        "hot": {
+            1: (0.9600, 0.0021, 1727),
+            2: None,
+            3: (0.9590, 0.020, 1937),
+            4: (0.957, 0.0020, 1389),
+        },
         "arbitrary": {1: None, 2: None, 3: (0.9591, 0.0020, 988), 4: (0.9589, 0.0020, 2723)},
     },
     ("gait10dof18musc", 0.0): {
@@ -62,7 +74,11 @@ def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bo
     ex = example(name)
     motion = load_motion(ex.path("model"), ex.path("ik"))
     problem = build_problem(
-        motion, ex.coordinates, ex.t0, ex.t1, loads=ex.path("loads"),
+        motion,
+        ex.coordinates,
+        ex.t0,
+        ex.t1,
+        loads=ex.path("loads"),
         bounds=Bounds(activation=(a_min, 1.0)),
     )
     opts = SolverOptions(verbose=verbose)
@@ -73,21 +89,34 @@ def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bo
             started = time.perf_counter()
             sol = solve(problem, formulation_number=f, guess=guess, options=opts)
             cpu = time.perf_counter() - started
-            row = {"guess": guess, "formulation": f, "converged": sol.converged,
-                   "status": sol.status, "objective": sol.objective, "iterations": sol.iterations,
-                   "cpu": cpu, "max_reserve": float(np.abs(sol.reserves).max())}
+            row = {
+                "guess": guess,
+                "formulation": f,
+                "converged": sol.converged,
+                "status": sol.status,
+                "objective": sol.objective,
+                "iterations": sol.iterations,
+                "cpu": cpu,
+                "max_reserve": float(np.abs(sol.reserves).max()),
+            }
             if sol.converged and accuracy:
-                fine = solve(problem, formulation_number=f, guess=guess, intervals=200,
-                             options=opts)
-                fine_e = np.column_stack([
-                    np.interp(sol.times, fine.times, fine.excitations[:, m])
-                    for m in range(problem.n_muscles)
-                ])
+                fine = solve(
+                    problem, formulation_number=f, guess=guess, intervals=200, options=opts
+                )
+                fine_e = np.column_stack(
+                    [
+                        np.interp(sol.times, fine.times, fine.excitations[:, m])
+                        for m in range(problem.n_muscles)
+                    ]
+                )
                 row["accuracy"] = _rms(sol.excitations, fine_e) if fine.converged else None
             sols[(guess, f)] = sol
             rows.append(row)
-            print(f"  {name} a>={a_min} F{f} {guess}: {sol.status}, {sol.iterations} it, "
-                  f"J={sol.objective:.4f}, {cpu:.1f} s", flush=True)
+            print(
+                f"  {name} a>={a_min} F{f} {guess}: {sol.status}, {sol.iterations} it, "
+                f"J={sol.objective:.4f}, {cpu:.1f} s",
+                flush=True,
+            )
     for row in rows:
         f = row["formulation"]
         hot, arb = sols[("hot", f)], sols[("arbitrary", f)]
@@ -98,10 +127,13 @@ def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bo
 
 def markdown(key, rows) -> str:
     paper = PAPER[key]
-    lines = [f"### {TABLE_NAMES[key]}", "",
-             "| guess | F | converged | optimal value (paper) | accuracy (paper) | "
-             "CPU s (paper) | robustness | iterations | max reserve N m |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"### {TABLE_NAMES[key]}",
+        "",
+        "| guess | F | converged | optimal value (paper) | accuracy (paper) | "
+        "CPU s (paper) | robustness | iterations | max reserve N m |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         p = paper[r["guess"]].get(r["formulation"])
         pv, pa, pc = p if p else ("-", "-", "-")
@@ -125,9 +157,11 @@ def main() -> None:
     ap.add_argument("--no-accuracy", action="store_true", help="skip the 200-interval solves")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
-    parts = ["# The paper's tables, reproduced by mrsolve\n",
-             "CPU time: wall time of build + solve on this machine; the paper's in parentheses "
-             "(GPOPS-II, MATLAB, 2016 hardware).\n"]
+    parts = [
+        "# The paper's tables, reproduced by mrsolve\n",
+        "CPU time: wall time of build + solve on this machine; the paper's in parentheses "
+        "(GPOPS-II, MATLAB, 2016 hardware).\n",
+    ]
     for name in a.models.split(","):
         for a_min, forms in ((0.01, (1, 2, 3, 4)), (0.0, (3, 4))):
             rows = run_table(name, a_min, forms, not a.no_accuracy, a.verbose)

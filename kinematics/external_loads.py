@@ -157,8 +157,8 @@ def _flag(path: Path, elem: ET.Element, tag: str) -> bool | None:
     if v in ("false", "0"):
         return False
     raise DataFileError(
-        str(path), f"ExternalForce '{elem.get('name', '')}': <{tag}>{value}</{tag}>; "
-        "expected true or false",
+        str(path),
+        f"ExternalForce '{elem.get('name', '')}': <{tag}>{value}</{tag}>; expected true or false",
     )
 
 
@@ -177,10 +177,13 @@ def identifier_columns(table: Table, identifier: str, datafile: str | None = Non
     if not found:
         problem = f"no column starts with the identifier '{identifier}'"
     else:
-        problem = (f"{len(found)} columns start with the identifier '{identifier}' "
-                   f"({', '.join(table.labels[i] for i in found)})")
+        problem = (
+            f"{len(found)} columns start with the identifier '{identifier}' "
+            f"({', '.join(table.labels[i] for i in found)})"
+        )
     raise DataFileError(
-        where, problem + f"; expected exactly 3 (e.g. '{identifier}x', '{identifier}y', "
+        where,
+        problem + f"; expected exactly 3 (e.g. '{identifier}x', '{identifier}y', "
         f"'{identifier}z'). The columns are: {', '.join(table.labels)}",
     )
 
@@ -210,14 +213,16 @@ def read_external_loads(path: str | os.PathLike[str]) -> ExternalLoads:
     loads_elem = root if root.tag == "ExternalLoads" else root.find("ExternalLoads")
     if loads_elem is None:
         raise DataFileError(
-            str(p), f"no <ExternalLoads> element (root is <{root.tag}>); expected an OpenSim "
+            str(p),
+            f"no <ExternalLoads> element (root is <{root.tag}>); expected an OpenSim "
             "ExternalLoads document",
         )
     objects = loads_elem.find("objects")
     force_elems = [] if objects is None else objects.findall("ExternalForce")
     if objects is not None and not force_elems and objects.find("PrescribedForce") is not None:
         raise DataFileError(
-            str(p), "PrescribedForce loads (OpenSim before 2.3.1) are not supported; open and "
+            str(p),
+            "PrescribedForce loads (OpenSim before 2.3.1) are not supported; open and "
             "re-save the file with OpenSim 3 or 4 to get ExternalForce entries",
         )
     if not force_elems:
@@ -228,28 +233,32 @@ def read_external_loads(path: str | os.PathLike[str]) -> ExternalLoads:
         disabled = _flag(p, e, "isDisabled")
         applies = _flag(p, e, "appliesForce")
         enabled = not (disabled is True or applies is False)
-        forces.append(ExternalForce(
-            name=e.get("name", ""),
-            applied_to_body=_text(e, "applied_to_body"),
-            force_expressed_in_body=_text(e, "force_expressed_in_body", "ground"),
-            point_expressed_in_body=_text(e, "point_expressed_in_body", "ground"),
-            force_identifier=_text(e, "force_identifier"),
-            point_identifier=_text(e, "point_identifier"),
-            torque_identifier=_text(e, "torque_identifier"),
-            data_source_name=_text(e, "data_source_name"),
-            enabled=enabled,
-        ))
+        forces.append(
+            ExternalForce(
+                name=e.get("name", ""),
+                applied_to_body=_text(e, "applied_to_body"),
+                force_expressed_in_body=_text(e, "force_expressed_in_body", "ground"),
+                point_expressed_in_body=_text(e, "point_expressed_in_body", "ground"),
+                force_identifier=_text(e, "force_identifier"),
+                point_identifier=_text(e, "point_identifier"),
+                torque_identifier=_text(e, "torque_identifier"),
+                data_source_name=_text(e, "data_source_name"),
+                enabled=enabled,
+            )
+        )
     for f in forces:
         if not f.applied_to_body:
             raise DataFileError(str(p), f"ExternalForce '{f.name}' has no <applied_to_body>")
         if f.enabled and not (f.applies_force or f.applies_torque):
             raise DataFileError(
-                str(p), f"ExternalForce '{f.name}' names neither a force_identifier nor a "
+                str(p),
+                f"ExternalForce '{f.name}' names neither a force_identifier nor a "
                 "torque_identifier",
             )
         if f.enabled and f.specifies_point and not f.applies_force:
             raise DataFileError(
-                str(p), f"ExternalForce '{f.name}' has a point_identifier but no "
+                str(p),
+                f"ExternalForce '{f.name}' has a point_identifier but no "
                 "force_identifier; a point only makes sense with a force",
             )
 
@@ -340,8 +349,9 @@ def evaluate_loads(
     data_t = table.times
     if max_extrapolation is None:
         max_extrapolation = 0.5 * float(np.median(np.diff(data_t))) if data_t.size > 1 else np.inf
-    if t.size and (t.min() < data_t[0] - max_extrapolation
-                   or t.max() > data_t[-1] + max_extrapolation):
+    if t.size and (
+        t.min() < data_t[0] - max_extrapolation or t.max() > data_t[-1] + max_extrapolation
+    ):
         raise DataFileError(
             loads.datafile,
             f"loads are needed from {t.min():.6g} s to {t.max():.6g} s but the data cover "

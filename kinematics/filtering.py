@@ -231,8 +231,15 @@ def lowpass_iir(values: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
     def one_pass(s: np.ndarray) -> np.ndarray:
         f = s.copy()
         for i in range(3, n):
-            f[i] = (a[0] * s[i] + a[1] * s[i - 1] + a[2] * s[i - 2] + a[3] * s[i - 3]
-                    - b1 * f[i - 1] - b2 * f[i - 2] - b3 * f[i - 3])
+            f[i] = (
+                a[0] * s[i]
+                + a[1] * s[i - 1]
+                + a[2] * s[i - 2]
+                + a[3] * s[i - 3]
+                - b1 * f[i - 1]
+                - b2 * f[i - 2]
+                - b3 * f[i - 3]
+            )
         return f
 
     return one_pass(one_pass(x)[::-1])[::-1].copy()
@@ -421,8 +428,12 @@ def prepare_table(
     """:func:`prepare_coordinates` for a :class:`Table` (e.g. an IK ``.mot``);
     the table's ``in_degrees`` flag says whether to convert."""
     return prepare_coordinates(
-        table.times, table.data, cutoff_hz, labels=table.labels,
-        rotational_labels=rotational_labels, in_degrees=table.in_degrees,
+        table.times,
+        table.data,
+        cutoff_hz,
+        labels=table.labels,
+        rotational_labels=rotational_labels,
+        in_degrees=table.in_degrees,
     )
 
 
@@ -451,7 +462,11 @@ def coordinate_trajectories(
         ``(q, qd, qdd)``, each ``(k, m)``: [rad] or [m], per [s], per [s^2].
     """
     splines = prepare_coordinates(
-        times, values, cutoff_hz, labels=labels, rotational_labels=rotational_labels,
+        times,
+        values,
+        cutoff_hz,
+        labels=labels,
+        rotational_labels=rotational_labels,
         in_degrees=in_degrees,
     )
     te = np.asarray(eval_times, dtype=float)

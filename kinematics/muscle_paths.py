@@ -208,10 +208,7 @@ def path_points(
     table = _path_table(skel, sel)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q, jacobians=False)
     local, _, _ = _local_locations(table, q, derivatives=False)
-    x = (
-        np.einsum("tpij,tpj->tpi", fk.rotations[:, table.body], local)
-        + fk.origins[:, table.body]
-    )
+    x = np.einsum("tpij,tpj->tpi", fk.rotations[:, table.body], local) + fk.origins[:, table.body]
     active = _active_points(table, q)
     # Points are stored muscle after muscle: split each frame's active points
     # at the muscle boundaries.

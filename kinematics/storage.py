@@ -130,8 +130,13 @@ class Table:
         """A table with only ``labels``, in that order."""
         idx = [self.index(lab) for lab in labels]
         return Table(
-            self.times, tuple(labels), self.data[:, idx], self.in_degrees, self.name,
-            self.metadata, self.source,
+            self.times,
+            tuple(labels),
+            self.data[:, idx],
+            self.in_degrees,
+            self.name,
+            self.metadata,
+            self.source,
         )
 
     def window(self, t0: float, t1: float, tol: float = 1e-9) -> Table:
@@ -150,8 +155,13 @@ class Table:
                 f"{self.times[0]} s to {self.times[-1]} s",
             )
         return Table(
-            self.times[keep], self.labels, self.data[keep], self.in_degrees, self.name,
-            self.metadata, self.source,
+            self.times[keep],
+            self.labels,
+            self.data[keep],
+            self.in_degrees,
+            self.name,
+            self.metadata,
+            self.source,
         )
 
 
@@ -247,7 +257,8 @@ def read_table(path: str | os.PathLike[str]) -> Table:
         raise DataFileError(
             str(p),
             f"line {label_idx + 1}: the first column label is {labels[0]!r}; expected 'time'"
-            if labels else f"line {label_idx + 1}: empty label line",
+            if labels
+            else f"line {label_idx + 1}: empty label line",
         )
     n_cols = len(labels)
 
@@ -338,9 +349,7 @@ def _check_count(p: Path, metadata: dict[str, str], key: str, actual: int, what:
     try:
         declared = int(metadata[key])
     except ValueError:
-        raise DataFileError(
-            str(p), f"header {key}={metadata[key]!r} is not an integer"
-        ) from None
+        raise DataFileError(str(p), f"header {key}={metadata[key]!r} is not an integer") from None
     if declared != actual:
         raise DataFileError(
             str(p),
@@ -384,8 +393,9 @@ def format_sto(
         "time\t" + "\t".join(labels) + "\n",
     ]
     for t, row in zip(times.tolist(), data.tolist(), strict=True):
-        out.append(format(t, time_format) + "\t" + "\t".join(format(v, value_format) for v in row)
-                   + "\n")
+        out.append(
+            format(t, time_format) + "\t" + "\t".join(format(v, value_format) for v in row) + "\n"
+        )
     return "".join(out)
 
 
@@ -427,7 +437,10 @@ def write_sto(
     if times.size > 1 and not np.all(np.diff(times) > 0):
         raise DataFileError(str(p), "refusing to write: times do not strictly increase")
     text = format_sto(
-        table_or_parts, name=name, in_degrees=in_degrees, time_format=time_format,
+        table_or_parts,
+        name=name,
+        in_degrees=in_degrees,
+        time_format=time_format,
         value_format=value_format,
     )
     folder = p.parent if str(p.parent) else Path(".")

@@ -156,7 +156,8 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
         cells = _cells(lines[i])
         if len(cells) > width and any(cells[width:]):
             raise DataFileError(
-                str(p), f"line {line_no}: {len(cells)} cells; expected at most {width} "
+                str(p),
+                f"line {line_no}: {len(cells)} cells; expected at most {width} "
                 f"(frame, time and 3 per marker for {n_markers} markers)",
             )
         cells = (cells + [""] * width)[:width]
@@ -178,7 +179,8 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
             elif c == 1:
                 if times and not v > times[-1]:
                     raise DataFileError(
-                        str(p), f"line {line_no}: time {text} does not increase "
+                        str(p),
+                        f"line {line_no}: time {text} does not increase "
                         f"(previous {times[-1]}); times must be strictly increasing",
                     )
                 times.append(v)

@@ -4,6 +4,7 @@
 - :mod:`~mrsolve.models.urdf_reader`: a URDF robot -> :class:`Model`;
 - :mod:`~mrsolve.models.model`: the immutable model description;
 - :mod:`~mrsolve.models.functions`: OpenSim's Function types;
+- :mod:`~mrsolve.models.function_xml`: reading them from `.osim` elements;
 - :mod:`~mrsolve.models.chain`, :mod:`~mrsolve.models.urdf`: joints as URDF;
 - :mod:`~mrsolve.models.convert`: URDF + muscle JSON + STL meshes;
 - :mod:`~mrsolve.models.meshes`: VTP meshes;

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import ModelFileError, UnsupportedElementError
-from .functions import Constant, Function, LinearFunction, find_function, parse_function
+from .function_xml import find_function, parse_function
+from .functions import Constant, Function, LinearFunction
 from .model import (
     Body,
     ConditionalPathPoint,

@@ -283,14 +283,20 @@ MODEL_CASES: dict[str, tuple[Callable[[Case], Path], tuple[str, ...], type[Mrsol
     ),
     "wrap_object": (
         _wrap_object,
-        ("<PathWrap name='hamstrings_r_femur_wrap'>", "muscle hamstrings_r",
-         "--ignore-unsupported"),
+        (
+            "<PathWrap name='hamstrings_r_femur_wrap'>",
+            "muscle hamstrings_r",
+            "--ignore-unsupported",
+        ),
         UnsupportedElementError,
     ),
     "constraint": (
         _constraint,
-        ("<CoordinateCouplerConstraint name='knee_coupler'>", "ConstraintSet",
-         "--ignore-unsupported"),
+        (
+            "<CoordinateCouplerConstraint name='knee_coupler'>",
+            "ConstraintSet",
+            "--ignore-unsupported",
+        ),
         UnsupportedElementError,
     ),
 }
@@ -332,30 +338,50 @@ def test_unsupported_ignored_with_a_warning(
 def test_missing_motion(capsys, case: Case) -> None:
     ik = case.folder / "no_such_ik.mot"
     for command in MOTION:
-        _refused(capsys, case, case.argv(command, ik=ik), ik, "file not found",
-                 error=DataFileError)
+        _refused(capsys, case, case.argv(command, ik=ik), ik, "file not found", error=DataFileError)
 
 
 def test_truncated_motion(capsys, case: Case) -> None:
     text = case.ik.read_text()
     case.ik.write_text(text[: text.rindex("\t")])  # the last row loses its last cell
     for command in MOTION:
-        _refused(capsys, case, case.argv(command), case.ik, "line", "10 cells; expected 11",
-                 error=DataFileError)
+        _refused(
+            capsys,
+            case,
+            case.argv(command),
+            case.ik,
+            "line",
+            "10 cells; expected 11",
+            error=DataFileError,
+        )
 
 
 def test_column_not_a_coordinate(capsys, case: Case) -> None:
     _replace(case.ik, "\tknee_angle_r\t", "\tknee_angle_x\t")
     for command in MOTION:
-        _refused(capsys, case, case.argv(command), case.ik, "knee_angle_x",
-                 "not coordinates of model 'walk_subject01'", error=DataFileError)
+        _refused(
+            capsys,
+            case,
+            case.argv(command),
+            case.ik,
+            "knee_angle_x",
+            "not coordinates of model 'walk_subject01'",
+            error=DataFileError,
+        )
 
 
 def test_nan_in_motion(capsys, case: Case) -> None:
     _set_cell(case.ik, 60, "knee_angle_r", "NaN")  # at t = 1 s
     for command in MOTION:
-        _refused(capsys, case, case.argv(command), case.ik, "column 'knee_angle_r'", "NaN",
-                 error=DataFileError)
+        _refused(
+            capsys,
+            case,
+            case.argv(command),
+            case.ik,
+            "column 'knee_angle_r'",
+            "NaN",
+            error=DataFileError,
+        )
 
 
 @pytest.mark.parametrize(
@@ -377,39 +403,67 @@ def test_time_range_outside_motion(capsys, case: Case, command: str, times, name
 
 def test_missing_loads(capsys, case: Case) -> None:
     xml = case.folder / "no_such_grf.xml"
-    _refused(capsys, case, case.argv("id", loads=xml), xml, "file not found",
-             error=DataFileError)
+    _refused(capsys, case, case.argv("id", loads=xml), xml, "file not found", error=DataFileError)
 
 
 def test_missing_loads_data_file(capsys, case: Case) -> None:
     case.loads_data.unlink()
-    _refused(capsys, case, case.argv("id"), case.loads_data, "file not found",
-             error=DataFileError)
+    _refused(capsys, case, case.argv("id"), case.loads_data, "file not found", error=DataFileError)
 
 
 def test_malformed_loads_xml(capsys, case: Case) -> None:
     text = case.loads.read_text()
     case.loads.write_text(text[: len(text) // 2])
-    _refused(capsys, case, case.argv("id"), case.loads, "not well-formed XML", "line",
-             error=DataFileError)
+    _refused(
+        capsys,
+        case,
+        case.argv("id"),
+        case.loads,
+        "not well-formed XML",
+        "line",
+        error=DataFileError,
+    )
 
 
 def test_loads_name_a_body_the_model_lacks(capsys, case: Case) -> None:
     _replace(case.loads, "<applied_to_body>calcn_r<", "<applied_to_body>calcn_x<")
-    _refused(capsys, case, case.argv("id"), case.loads, "ExternalForce 'right'",
-             "body 'calcn_x'", "model 'walk_subject01' lacks", "calcn_r", error=DataFileError)
+    _refused(
+        capsys,
+        case,
+        case.argv("id"),
+        case.loads,
+        "ExternalForce 'right'",
+        "body 'calcn_x'",
+        "model 'walk_subject01' lacks",
+        "calcn_r",
+        error=DataFileError,
+    )
 
 
 def test_nan_in_loads_data(capsys, case: Case) -> None:
     _set_cell(case.loads_data, 600, "ground_force_vy", "NaN")  # at t = 1 s
-    _refused(capsys, case, case.argv("id"), case.loads_data, "column 'ground_force_vy'",
-             "NaN", error=DataFileError)
+    _refused(
+        capsys,
+        case,
+        case.argv("id"),
+        case.loads_data,
+        "column 'ground_force_vy'",
+        "NaN",
+        error=DataFileError,
+    )
 
 
 def test_loads_data_column_renamed(capsys, case: Case) -> None:
     _replace(case.loads_data, "\tground_force_vx\t", "\tground_force_wx\t")
-    _refused(capsys, case, case.argv("id"), case.loads_data, "identifier 'ground_force_v'",
-             "ground_force_vy", error=DataFileError)
+    _refused(
+        capsys,
+        case,
+        case.argv("id"),
+        case.loads_data,
+        "identifier 'ground_force_v'",
+        "ground_force_vy",
+        error=DataFileError,
+    )
 
 
 @pytest.mark.parametrize(
@@ -419,8 +473,15 @@ def test_loads_data_column_renamed(capsys, case: Case) -> None:
 )
 def test_time_range_outside_loads(capsys, case: Case, times, names) -> None:
     _keep_until(case.loads_data, 1.5)
-    _refused(capsys, case, case.argv("id", *times), case.loads_data, *names,
-             "inside the load data", error=DataFileError)
+    _refused(
+        capsys,
+        case,
+        case.argv("id", *times),
+        case.loads_data,
+        *names,
+        "inside the load data",
+        error=DataFileError,
+    )
     # The same shortened loads serve a time range inside them.
     _accepted(capsys, case.argv("id", "--t0", "0.5", "--t1", "1.4"))
     assert _results("id", case.out) == EXPECTED["id"]
@@ -494,8 +555,17 @@ def test_console_script_debug_shows_the_traceback(case: Case) -> None:
 def test_console_script_ignore_unsupported_warns(case: Case) -> None:
     _wrap_object(case)
     cwd = case.folder.parent
-    r = _run(cwd, "fk", "--model", f"in/{MODEL}", "--ik", f"in/{IK}", "--out", "out",
-             "--ignore-unsupported")
+    r = _run(
+        cwd,
+        "fk",
+        "--model",
+        f"in/{MODEL}",
+        "--ik",
+        f"in/{IK}",
+        "--out",
+        "out",
+        "--ignore-unsupported",
+    )
     assert r.returncode == 0, r
     assert r.stderr.splitlines() == [
         f"warning: in/{MODEL}: ignored <PathWrap name='hamstrings_r_femur_wrap'> in muscle "

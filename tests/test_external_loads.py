@@ -60,11 +60,22 @@ def _synthetic(tmp_path: Path, n: int = 11, force: str = "f1_") -> Path:
     interpolating spline), datafile in a subfolder named relative to the xml."""
     (tmp_path / "data").mkdir(exist_ok=True)
     t = np.linspace(0.0, 1.0, n)
-    cols = {"f1_x": 10 + 5 * t, "f1_y": 700 - 100 * t, "f1_z": -3 * t,
-            "p1_x": 0.1 + 0.2 * t, "p1_y": 0 * t, "p1_z": 0.05 - 0.01 * t,
-            "f2_x": t, "f2_y": t, "f2_z": t}
-    write_sto(tmp_path / "data" / "grf.mot", (t, list(cols), np.column_stack(list(cols.values()))),
-              name="grf")
+    cols = {
+        "f1_x": 10 + 5 * t,
+        "f1_y": 700 - 100 * t,
+        "f1_z": -3 * t,
+        "p1_x": 0.1 + 0.2 * t,
+        "p1_y": 0 * t,
+        "p1_z": 0.05 - 0.01 * t,
+        "f2_x": t,
+        "f2_y": t,
+        "f2_z": t,
+    }
+    write_sto(
+        tmp_path / "data" / "grf.mot",
+        (t, list(cols), np.column_stack(list(cols.values()))),
+        name="grf",
+    )
     xml = tmp_path / "loads.xml"
     xml.write_text(XML4.format(force=force, datafile=os.path.join("data", "grf.mot")))
     return xml
@@ -78,7 +89,10 @@ def test_reads_opensim3_loads() -> None:
     right, left = loads.forces
     assert right.applied_to_body == "calcn_r" and left.applied_to_body == "calcn_l"
     assert (right.force_identifier, right.point_identifier, right.torque_identifier) == (
-        "ground_force_v", "ground_force_p", "ground_torque_")
+        "ground_force_v",
+        "ground_force_p",
+        "ground_torque_",
+    )
     assert left.force_identifier == "1_ground_force_v"
     assert right.force_expressed_in_body == "ground" and right.data_source_name == "Unassigned"
     assert right.enabled and left.enabled
@@ -127,8 +141,10 @@ def test_matches_opensim_external_force() -> None:
             model.addForce(xml_loads.get(i).clone())
     finally:
         os.chdir(cwd)
-    forces = {f.name: osim.ExternalForce.safeDownCast(model.getForceSet().get(f.name))
-              for f in loads.forces}
+    forces = {
+        f.name: osim.ExternalForce.safeDownCast(model.getForceSet().get(f.name))
+        for f in loads.forces
+    }
     for ef in forces.values():
         ef.setDataSource(source)
     model.initSystem()
@@ -158,8 +174,9 @@ def test_opensim4_document_and_linear_data(tmp_path: Path) -> None:
     assert set(out) == {"plate1"}
     force, point, torque = out["plate1"]
     # An interpolating natural cubic spline reproduces linear data exactly.
-    np.testing.assert_allclose(force, np.column_stack([10 + 5 * te, 700 - 100 * te, -3 * te]),
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        force, np.column_stack([10 + 5 * te, 700 - 100 * te, -3 * te]), atol=1e-10
+    )
     np.testing.assert_allclose(point[:, 0], 0.1 + 0.2 * te, atol=1e-13)
     np.testing.assert_array_equal(torque, 0.0)  # no torque identifier
 

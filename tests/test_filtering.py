@@ -297,7 +297,7 @@ def test_opensim_inverse_dynamics_with_these_kinematics_matches_reference() -> N
         gen = solver.solve(state, udot)
         tau[k] = [gen.get(ui) for ui in u_index]
     ref = read_table(folder / "reference_opensim" / "inverse_dynamics.sto")
-    ref_tau = np.column_stack([
-        ref.column(c.getName() + ("_moment" if c.getName() in rot else "_force")) for c in coords
-    ])
+    ref_tau = np.column_stack(
+        [ref.column(c.getName() + ("_moment" if c.getName() in rot else "_force")) for c in coords]
+    )
     np.testing.assert_allclose(tau, ref_tau, rtol=0, atol=ID_TOL_NM)

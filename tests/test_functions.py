@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mrsolve.models.exceptions import ModelFileError
+from mrsolve.models.function_xml import find_function, parse_function
 from mrsolve.models.functions import (
     Constant,
     Function,
@@ -26,9 +27,7 @@ from mrsolve.models.functions import (
     SimmSpline,
     Sine,
     StepFunction,
-    find_function,
     function_from_dict,
-    parse_function,
 )
 from mrsolve.models.paths import data_dir
 

@@ -53,6 +53,22 @@ def _independent_counts(path: Path) -> tuple[int, int, int]:
     return n_points, n_polys, int((sizes - 2).sum()) if len(ends) == n_polys else -1
 
 
+def _fan_triangles_repeating_a_point(path: Path) -> int:
+    """How many triangles of the polygons' fan triangulation repeat a point
+    index (degenerate polygons in the file itself), read independently."""
+    polys = re.search(r"<Polys>(.*?)</Polys>", path.read_text(), re.S).group(1)
+    conn = re.search(r'Name="connectivity"[^>]*>(.*?)</DataArray>', polys, re.S).group(1)
+    offs = re.search(r'Name="offsets"[^>]*>(.*?)</DataArray>', polys, re.S).group(1)
+    idx = np.array(conn.split(), dtype=np.int64)
+    ends = np.array(offs.split(), dtype=np.int64)
+    count = 0
+    for start, end in zip(np.r_[0, ends[:-1]], ends, strict=True):
+        p = idx[start:end]
+        for k in range(1, p.size - 1):
+            count += len({p[0], p[k], p[k + 1]}) < 3
+    return count
+
+
 def _read_binary_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(normals (k,3), triangles (k,3,3)) of a binary STL file."""
     raw = path.read_bytes()
@@ -73,7 +89,10 @@ def _read_binary_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def test_shared_geometry_is_present() -> None:
     if not VTP_FILES:
         pytest.skip("shared geometry data not found")
-    assert len(VTP_FILES) == 20
+    # The bones of the gait models, among others (the folder grows with the
+    # shared models).
+    names = {v.stem for v in VTP_FILES}
+    assert {"femur_r", "tibia_r", "pelvis", "foot", "talus"} <= names
 
 
 @needs_data
@@ -86,9 +105,10 @@ def test_read_shared_vtp(vtp: Path) -> None:
     assert mesh.n_faces >= n_polys > 0
     assert mesh.vertices.dtype == np.float64 and mesh.faces.dtype == np.int64
     assert mesh.faces.min() >= 0 and mesh.faces.max() < n_points
-    # Every triangle uses three distinct points.
+    # A triangle repeats a point only where the file's polygon does.
     f = mesh.faces
-    assert np.all((f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2]))
+    repeats = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    assert repeats.sum() == _fan_triangles_repeating_a_point(vtp)
     lo, hi = mesh.bounds()
     size = hi - lo
     assert np.all(np.isfinite(size))

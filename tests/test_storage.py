@@ -18,9 +18,11 @@ from mrsolve.kinematics.storage import Table, format_sto, read_table, write_sto
 from mrsolve.models.exceptions import DataFileError
 from shared_data import DATA, needs_data  # noqa: E402
 
-STORAGE_FILES = sorted(
-    [*DATA.glob("*/*.mot"), *DATA.glob("*/*.sto"), *DATA.glob("*/reference_opensim/*.sto")]
-) if DATA.is_dir() else []
+STORAGE_FILES = (
+    sorted([*DATA.glob("*/*.mot"), *DATA.glob("*/*.sto"), *DATA.glob("*/reference_opensim/*.sto")])
+    if DATA.is_dir()
+    else []
+)
 
 
 def _write(tmp_path: Path, text: str, name: str = "broken.mot") -> Path:
@@ -78,8 +80,10 @@ def test_matches_opensim_storage() -> None:
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     # (EMG_gait.mot is left out: its label 'Time' is not 'time', so OpenSim
     # reads it as a SIMM motion without a time column and reorders labels.)
-    for path in (DATA / "gait10dof18musc" / "subject01_walk_grf.mot",
-                 DATA / "gait2392" / "subject01_walk1_ik.mot"):
+    for path in (
+        DATA / "gait10dof18musc" / "subject01_walk_grf.mot",
+        DATA / "gait2392" / "subject01_walk1_ik.mot",
+    ):
         mine = read_table(path)
         s = osim.Storage(str(path))
         labels = [s.getColumnLabels().get(i) for i in range(s.getColumnLabels().getSize())]
@@ -124,8 +128,17 @@ def test_whitespace_separated_and_table_helpers(tmp_path: Path) -> None:
         (GOOD.split("time\t")[0], r"no column labels after 'endheader'"),
         (GOOD.replace("time\t", "frame\t"), r"first column label is 'frame'; expected 'time'"),
     ],
-    ids=["endheader", "non-numeric", "short-row", "nan", "time-order", "nrows", "indegrees",
-         "no-labels", "no-time"],
+    ids=[
+        "endheader",
+        "non-numeric",
+        "short-row",
+        "nan",
+        "time-order",
+        "nrows",
+        "indegrees",
+        "no-labels",
+        "no-time",
+    ],
 )
 def test_bad_files_name_file_and_line(tmp_path: Path, text: str, pattern: str) -> None:
     p = _write(tmp_path, text)

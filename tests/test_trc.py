@@ -37,8 +37,9 @@ def test_walk_trc_in_metres() -> None:
     assert m.units == "mm" and m.data_rate == 60.0
     assert times[0] == 0.0 and times[-1] == 2.5
     # First row of the file: 617.247620 1055.275020 170.781980 mm.
-    np.testing.assert_allclose(m.marker("R.ASIS")[0], [0.61724762, 1.05527502, 0.17078198],
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        m.marker("R.ASIS")[0], [0.61724762, 1.05527502, 0.17078198], rtol=1e-15
+    )
     assert not np.isnan(xyz).any()
     np.testing.assert_array_equal(m.frames[:3], [1, 2, 3])
 
@@ -69,9 +70,12 @@ def test_matches_opensim_trc_adapter() -> None:
 
 
 def test_blank_cells_make_the_marker_nan(tmp_path: Path) -> None:
-    p = _write(tmp_path, "1\t0.00\t1\t2\t3\t4\t5\t6\n"
-                         "2\t0.01\t1\t\t3\t4\t5\t6\n"   # A's y blank -> all of A missing
-                         "3\t0.02\t1\t2\t3\n")          # B cut off at the end of the row
+    p = _write(
+        tmp_path,
+        "1\t0.00\t1\t2\t3\t4\t5\t6\n"
+        "2\t0.01\t1\t\t3\t4\t5\t6\n"  # A's y blank -> all of A missing
+        "3\t0.02\t1\t2\t3\n",
+    )  # B cut off at the end of the row
     m = read_trc(p)
     np.testing.assert_allclose(m.positions[0], [[1e-3, 2e-3, 3e-3], [4e-3, 5e-3, 6e-3]])
     assert np.isnan(m.positions[1, 0]).all() and not np.isnan(m.positions[1, 1]).any()
@@ -83,14 +87,23 @@ def test_blank_cells_make_the_marker_nan(tmp_path: Path) -> None:
     [
         ("1\t0.00\t1\tx\t3\t4\t5\t6\n", HEADER, r"line 7, marker 'A': 'x' is not a number"),
         ("1\t0.00\t1\t2\t3\t4\t5\t6\t7\n", HEADER, r"line 7: 9 cells; expected at most 8"),
-        ("1\t0.01\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t2\t3\t4\t5\t6\n", HEADER,
-         r"line 8: time 0.01 does not increase"),
+        (
+            "1\t0.01\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t2\t3\t4\t5\t6\n",
+            HEADER,
+            r"line 8: time 0.01 does not increase",
+        ),
         ("", HEADER, r"no data rows"),
         ("1\t0\t1\t2\t3\t4\t5\t6\n", HEADER.replace("\tmm\t", "\tinch\t"), r"Units 'inch'"),
-        ("1\t0\t1\t2\t3\t4\t5\t6\n", HEADER.replace("\t3\t2\t", "\t3\t3\t"),
-         r"names 2 markers but NumMarkers is 3"),
-        ("1\t0\t1\t2\t3\t4\t5\t6\n", HEADER.replace("PathFileType", "Hello"),
-         r"does not start with 'PathFileType'"),
+        (
+            "1\t0\t1\t2\t3\t4\t5\t6\n",
+            HEADER.replace("\t3\t2\t", "\t3\t3\t"),
+            r"names 2 markers but NumMarkers is 3",
+        ),
+        (
+            "1\t0\t1\t2\t3\t4\t5\t6\n",
+            HEADER.replace("PathFileType", "Hello"),
+            r"does not start with 'PathFileType'",
+        ),
     ],
     ids=["non-numeric", "long-row", "time-order", "empty", "units", "num-markers", "not-trc"],
 )
