@@ -119,7 +119,7 @@ def run(spec: dict) -> dict:
     )
     sol = solve(
         problem,
-        formulation_number=int(spec.get("formulation", 3)),
+        formulation=int(spec.get("formulation", 3)),
         transcription=spec.get("transcription", "lgr"),
         intervals=int(spec.get("intervals", 100)),
         degree=int(spec.get("degree", 3)),

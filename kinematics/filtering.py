@@ -48,11 +48,13 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 from scipy.interpolate import make_interp_spline
 
 from .storage import Table
 
 __all__ = [
+    "cutoff_frequency",
     "DEG_TO_RAD",
     "NaturalSpline",
     "CoordinateSplines",
@@ -357,17 +359,21 @@ class CoordinateSplines:
         return self.times[i0 : i1 + 1].copy()
 
 
-def _filter_enabled(cutoff_hz: float | None) -> bool:
+def cutoff_frequency(cutoff_hz: float | None) -> float | None:
+    """The one rule for a low-pass cutoff [Hz]: ``None`` or a negative value
+    means no filter (OpenSim: below zero disables it) and gives None; a
+    positive value is the cutoff; 0 and NaN are refused (OptionError)."""
     if cutoff_hz is None:
-        return False
-    if math.isnan(cutoff_hz):
-        raise ValueError("cutoff frequency is NaN; use None or a negative value to disable")
-    if cutoff_hz == 0:
-        raise ValueError(
-            "cutoff frequency 0 Hz would flatten the signal; use None or a negative value "
-            "to disable filtering, or a cutoff > 0 Hz"
+        return None
+    value = float(cutoff_hz)
+    if math.isnan(value) or value == 0:
+        raise OptionError(
+            "cutoff",
+            cutoff_hz,
+            "a cutoff > 0 Hz, or a negative value (or None) for no filter; 0 Hz would "
+            "flatten the motion",
         )
-    return cutoff_hz > 0
+    return value if value > 0 else None
 
 
 def prepare_coordinates(
@@ -410,16 +416,16 @@ def prepare_coordinates(
             f"{len(labels)} labels for {y.shape[1]} columns; labels are needed to convert "
             "the rotational columns to radians"
         )
-    enabled = _filter_enabled(cutoff_hz)
-    if enabled:
+    cutoff = cutoff_frequency(cutoff_hz)
+    if cutoff is not None:
         t, y = pad(t, y, t.size // 2)
-        t, y = lowpass_storage(t, y, float(cutoff_hz))
+        t, y = lowpass_storage(t, y, cutoff)
     if in_degrees and rotational_labels:
         y = degrees_to_radians(y, labels, rotational_labels)
     spline = NaturalSpline(t, y, COORDINATE_SPLINE_DEGREE)
     t.setflags(write=False)
     y.setflags(write=False)
-    return CoordinateSplines(t, y, labels, float(cutoff_hz) if enabled else None, spline)
+    return CoordinateSplines(t, y, labels, cutoff, spline)
 
 
 def prepare_table(

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,8 +47,9 @@ from typing import Any
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.files import write_atomic
 
-__all__ = ["Table", "read_table", "write_sto", "format_sto"]
+__all__ = ["Table", "read_table", "write_sto", "sto_text", "format_sto"]
 
 _ENDHEADER = "endheader"
 # Header keys of the older SIMM-style motion files, written "key value".
@@ -399,6 +399,35 @@ def format_sto(
     return "".join(out)
 
 
+def sto_text(
+    path: str | os.PathLike[str],
+    table_or_parts: Table | tuple[Any, Sequence[str], Any],
+    *,
+    name: str | None = None,
+    in_degrees: bool | None = None,
+    time_format: str = ".8f",
+    value_format: str = ".10g",
+) -> str:
+    """The text of a storage file (as :func:`format_sto`), refusing data
+    :func:`read_table` would refuse: NaN, times that do not strictly
+    increase (DataFileError naming `path`, the file it is for)."""
+    times, _, data, _, _ = _parts(table_or_parts)
+    if np.isnan(data).any() or np.isnan(times).any():
+        r, c = np.argwhere(np.isnan(np.column_stack([times, data])))[0]
+        raise DataFileError(
+            str(path), f"refusing to write NaN (row {r}, column {c}); results must be finite"
+        )
+    if times.size > 1 and not np.all(np.diff(times) > 0):
+        raise DataFileError(str(path), "refusing to write: times do not strictly increase")
+    return format_sto(
+        table_or_parts,
+        name=name,
+        in_degrees=in_degrees,
+        time_format=time_format,
+        value_format=value_format,
+    )
+
+
 def write_sto(
     path: str | os.PathLike[str],
     table_or_parts: Table | tuple[Any, Sequence[str], Any],
@@ -428,15 +457,8 @@ def write_sto(
             the data hold NaN (a file that :func:`read_table` would refuse).
     """
     p = Path(path)
-    times, _, data, _, _ = _parts(table_or_parts)
-    if np.isnan(data).any() or np.isnan(times).any():
-        r, c = np.argwhere(np.isnan(np.column_stack([times, data])))[0]
-        raise DataFileError(
-            str(p), f"refusing to write NaN (row {r}, column {c}); results must be finite"
-        )
-    if times.size > 1 and not np.all(np.diff(times) > 0):
-        raise DataFileError(str(p), "refusing to write: times do not strictly increase")
-    text = format_sto(
+    text = sto_text(
+        p,
         table_or_parts,
         name=name,
         in_degrees=in_degrees,
@@ -447,23 +469,7 @@ def write_sto(
     if not folder.is_dir():
         raise DataFileError(str(p), f"folder {folder} does not exist; create it first")
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{p.name}.", suffix=".tmp")
+        write_atomic(p, text)
     except OSError as exc:
-        raise DataFileError(str(p), f"cannot write in {folder}: {exc.strerror}") from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        # mkstemp makes the file private (0600); give it the usual mode.
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        if isinstance(exc, OSError):
-            raise DataFileError(str(p), f"could not be written: {exc}") from exc
-        raise
+        raise DataFileError(str(p), f"could not be written: {exc.strerror or exc}") from exc
     return p

@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 
 from .chain import urdf_joints
 from .exceptions import ModelFileError
+from .files import write_atomic
 from .meshes import read_vtp, write_stl
 from .model import ConditionalPathPoint, Model, MovingPathPoint
 from .osim import read_osim
@@ -159,17 +159,6 @@ def muscle_document(model: Model) -> dict:
     }
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def convert(
     model: Model | str | Path,
     out_dir: str | Path,
@@ -218,8 +207,8 @@ def convert(
         )
     urdf_path = out / f"{model.name}.urdf"
     muscles_path = out / f"{model.name}.muscles.json"
-    _write_atomic(urdf_path, urdf_text)
-    _write_atomic(muscles_path, muscles_text)
+    write_atomic(urdf_path, urdf_text)
+    write_atomic(muscles_path, muscles_text)
     return Conversion(urdf_path, muscles_path, tuple(written), tuple(missing))
 
 

@@ -46,3 +46,20 @@ class UnsupportedElementError(ModelFileError):
     """An element that changes the mechanics and is not modeled (a wrap object
     on a muscle path, a kinematic constraint). Pass ``ignore_unsupported=True``
     (CLI ``--ignore-unsupported``) to drop it with a warning instead."""
+
+
+class OptionError(MrsolveError):
+    """An option (of a command, or of a Python call) has a value it cannot
+    take.
+
+    Attributes:
+        option: The option's name (``intervals``, ``formulation``, ...).
+        value: The value given.
+        allowed: What would be right, in words (``an integer >= 1``).
+    """
+
+    def __init__(self, option: str, value, allowed: str):
+        self.option = option
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{option}: {value!r} is not allowed; expected {allowed}")

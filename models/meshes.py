@@ -35,7 +35,6 @@ from __future__ import annotations
 import base64
 import os
 import re
-import tempfile
 import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Sequence
@@ -45,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import ModelFileError
+from .files import write_atomic
 
 __all__ = [
     "Mesh",
@@ -527,23 +527,6 @@ def _scaled(mesh: Mesh, scale: Sequence[float]) -> tuple[np.ndarray, np.ndarray]
     return v, f
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder
-    and ``os.replace``, so readers never see a partial file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def stl_bytes(mesh: Mesh, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> bytes:
     """The binary STL encoding of ``mesh`` (coordinates times ``scale``,
     float32, file units); facet normals are computed from the triangles
@@ -583,7 +566,8 @@ def write_stl(
     """
     out = Path(path)
     try:
-        _atomic_write(out, stl_bytes(mesh, scale))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(out, stl_bytes(mesh, scale))
     except OSError as e:
         raise ModelFileError(str(out), "", f"cannot write mesh: {e.strerror or e}") from None
     return out
@@ -628,7 +612,8 @@ def write_obj(
     """
     out = Path(path)
     try:
-        _atomic_write(out, obj_text(mesh, scale).encode("ascii"))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(out, obj_text(mesh, scale).encode("ascii"))
     except OSError as e:
         raise ModelFileError(str(out), "", f"cannot write mesh: {e.strerror or e}") from None
     return out

@@ -1,1 +1,47 @@
-"""mrsolve.ocp."""
+"""mrsolve.ocp: the muscle redundancy problem as optimal control (De Groote
+et al. 2016), transcribed by direct collocation and solved with IPOPT.
+
+- :mod:`~mrsolve.ocp.problem`: the problem (:class:`ProblemSpec` in files and
+  settings; :func:`build_problem`);
+- :mod:`~mrsolve.ocp.formulations`: the paper's four formulations;
+- :mod:`~mrsolve.ocp.transcription`: Radau (LGR) and trapezoidal collocation;
+- :mod:`~mrsolve.ocp.layout`: where every variable and constraint sits in
+  the NLP;
+- :mod:`~mrsolve.ocp.nlp`: the NLP of a problem, formulation and
+  transcription;
+- :mod:`~mrsolve.ocp.derivatives`: its exact derivatives, assembled;
+- :mod:`~mrsolve.ocp.solver`: IPOPT (:func:`solve`, :class:`Solver`);
+- :mod:`~mrsolve.ocp.blocks`: independent parts solved one after the other;
+- :mod:`~mrsolve.ocp.guess`: the paper's initial guesses;
+- :mod:`~mrsolve.ocp.solution`: a solution's trajectories;
+- :mod:`~mrsolve.ocp.static_optimization`: static optimization;
+- :mod:`~mrsolve.ocp.costate`, :mod:`~mrsolve.ocp.verification`: the
+  paper's optimality checks;
+- :mod:`~mrsolve.ocp.output`: a solve's output folder (write, read, rebuild);
+- :mod:`~mrsolve.ocp.examples`: the example problems on the shared data;
+- :mod:`~mrsolve.ocp.commands`: ``mrsolve solve``, ``static``, ``run``,
+  ``verify``.
+"""
+
+from .output import Result, read_result, write_solution, write_static
+from .problem import Bounds, MuscleRedundancyProblem, ProblemSpec, build_problem
+from .solution import Solution
+from .solver import Solver, SolverOptions, solve
+from .static_optimization import StaticSolution, static_optimization
+
+__all__ = [
+    "Bounds",
+    "MuscleRedundancyProblem",
+    "ProblemSpec",
+    "Result",
+    "Solution",
+    "Solver",
+    "SolverOptions",
+    "StaticSolution",
+    "build_problem",
+    "read_result",
+    "solve",
+    "static_optimization",
+    "write_solution",
+    "write_static",
+]

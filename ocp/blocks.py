@@ -11,8 +11,9 @@ smaller KKT systems and without one block's step-size limits slowing the
 others (gait2392, 92 muscles, 13 coordinates, 50 intervals: blocks of 43, 43
 and 6 muscles; figures in the commit and ``benchmarks/scaling.md``).
 
-This module finds the blocks, makes the problem of one block, and maps NLP
-vectors between a block and the whole problem.
+This module finds the blocks and makes the problem of one block; the
+positions of a block's variables and constraints in the whole NLP are the
+layout's (:meth:`mrsolve.ocp.layout.Layout.variable_index`).
 """
 
 from __future__ import annotations
@@ -23,10 +24,10 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .formulations import Formulation, moment_arm_pattern
-from .problem import MuscleRedundancyProblem, ProblemData
+from .formulations import moment_arm_pattern
+from .problem import MuscleRedundancyProblem
 
-__all__ = ["Block", "blocks", "subproblem", "variable_index", "constraint_index"]
+__all__ = ["Block", "blocks", "subproblem"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,53 +72,8 @@ def subproblem(problem: MuscleRedundancyProblem, block: Block) -> MuscleRedundan
     """The problem of one block: its muscles balancing its coordinates, with
     the whole problem's data, window, weights and bounds."""
     mi, ci = block.muscles, block.coordinates
-    d = problem.data
-    data = ProblemData(
-        d.times, d.length[:, mi], d.velocity[:, mi], d.moment_arm[:, mi][:, :, ci], d.torque[:, ci]
-    )
     return problem.with_(
         muscles=problem.muscles.subset(mi),
         coordinates=tuple(problem.coordinates[int(j)] for j in ci),
-        data=data,
+        data=problem.data.subset(mi, ci),
     )
-
-
-def _rows(problem: MuscleRedundancyProblem, form: Formulation, block: Block):
-    """Rows of the whole problem's per-instant states, controls and path
-    constraints that belong to `block`, in the block problem's order."""
-    m, k = problem.n_muscles, problem.n_coordinates
-    mi, ci = block.muscles, block.coordinates
-    x = np.r_[mi, m + mi]
-    u = np.r_[mi, m + mi, 2 * m + ci] if form.implicit else np.r_[mi, m + ci]
-    path = np.r_[ci, k + mi] if form.implicit else ci.copy()
-    return x, u, path
-
-
-def _grid(rows: np.ndarray, points: int, stride: int, offset: int = 0) -> np.ndarray:
-    """Indices of `rows` of a (stride, points) matrix stored column by column."""
-    return offset + (np.arange(points)[:, None] * stride + rows[None, :]).ravel()
-
-
-def variable_index(t, block: Block) -> np.ndarray:
-    """Positions in the whole NLP vector of transcribed problem `t` of the
-    block's NLP vector, in the block's order."""
-    x, u, _ = _rows(t.problem, t.form, block)
-    nx, ns = t.x_shape
-    nu, nc = t.u_shape
-    return np.r_[_grid(x, ns, nx), _grid(u, nc, nu, nx * ns)]
-
-
-def constraint_index(t, block: Block) -> np.ndarray:
-    """Positions in the whole constraint vector of `t` (defects, path
-    constraints, initial slopes) of the block's constraints, in the block's
-    order."""
-    x, _, path = _rows(t.problem, t.form, block)
-    nx = t.x_shape[0]
-    n_path = t.nlp["g"].numel() - t.n_defects - t.n_initial
-    per_point = t.problem.n_coordinates + (t.problem.n_muscles if t.form.implicit else 0)
-    initial = np.searchsorted(t.held, x[np.isin(x, t.held)])
-    return np.r_[
-        _grid(x, t.n_defects // nx, nx),
-        _grid(path, n_path // per_point, per_point, t.n_defects),
-        t.n_defects + n_path + initial,
-    ]

@@ -68,7 +68,6 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .formulations import data_vector, point_function
 from .transcription import LegendreGaussRadau, Trapezoidal
 
 __all__ = [
@@ -83,41 +82,30 @@ __all__ = [
 
 def _grid(solution):
     t = solution.transcribed
-    p = t.problem
-    h = (p.solve_t1 - p.solve_t0) / t.transcription.intervals  # [s]
-    return t, t.transcription, h
+    return t, t.transcription, t.step
 
 
 def defect_multipliers(solution) -> np.ndarray:
     """Multipliers of the defects: LGR (d, N, nx) indexed [point j - 1,
     interval k, state i]; trapezoidal (N, nx) indexed [interval k, state i]."""
     t, tr, _ = _grid(solution)
-    nx = t.x_shape[0]
-    lam = np.asarray(solution.lam_g[: t.n_defects], dtype=float)
+    lam = t.layout.defect_values(solution.lam_g)
     if isinstance(tr, LegendreGaussRadau):
-        return lam.reshape(tr.degree, tr.intervals, nx)
+        return lam.reshape(tr.degree, tr.intervals, t.layout.nx)
     if isinstance(tr, Trapezoidal):
-        return lam.reshape(tr.intervals, nx)
+        return lam.reshape(tr.intervals, t.layout.nx)
     raise TypeError(f"no costate mapping for transcription {tr.name!r}")
 
 
 def path_multipliers(solution) -> np.ndarray:
     """Multipliers of the path constraints, (n_path, n_controls)."""
-    t = solution.transcribed
-    nc = t.u_shape[1]
-    end = np.asarray(solution.lam_g).size - t.n_initial
-    lam = np.asarray(solution.lam_g[t.n_defects : end], dtype=float)
-    return lam.reshape(nc, -1).T
+    return solution.transcribed.layout.path_values(solution.lam_g)
 
 
 def initial_slope_multipliers(solution) -> np.ndarray:
     """Multipliers sigma of the initial-slope constraints, (nx,): zero for
     the states whose initial slope is not held."""
-    t = solution.transcribed
-    sigma = np.zeros(t.x_shape[0])
-    if t.n_initial:
-        sigma[t.held] = np.asarray(solution.lam_g, dtype=float)[-t.n_initial :]
-    return sigma
+    return solution.transcribed.layout.initial_values(solution.lam_g)
 
 
 def costate(solution, *, sign: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -159,9 +147,8 @@ def initial_costate(solution, *, sign: float = 1.0) -> np.ndarray:
         sigma = initial_slope_multipliers(solution)
         return sign * (c[0, 1:] @ lam[:, 0, :] + c[0, 0] * sigma) / h
     # Trapezoidal: node 0 has a control, a cost weight h/2 and path constraints.
-    p, form = t.problem, t.form
-    fn = point_function(p, form)
-    nx, nu = t.x_shape[0], t.u_shape[0]
+    fn = t.graph.function
+    nx, nu = t.layout.nx, t.layout.nu
     x, u = t.split(solution.w)
     xs, us = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
     ps = ca.MX.sym("p", fn.size1_in(2))
@@ -171,7 +158,7 @@ def initial_costate(solution, *, sign: float = 1.0) -> np.ndarray:
         [xs, us, ps],
         [ca.jacobian(xdot, xs), ca.jacobian(path, xs), ca.gradient(cost, xs)],
     )
-    p0 = data_vector(p, t.control_times[:1])[:, 0]
+    p0 = t.graph.data[:, 0]
     fx, cx, lx = (np.asarray(v) for v in jac(x[:, 0], u[:, 0], p0))
     lam0, mu0 = lam[0], path_multipliers(solution)[:, 0]
     value = 0.5 * h * lx.ravel() - lam0 - 0.5 * h * fx.T @ lam0 + cx.T @ mu0
@@ -184,7 +171,7 @@ def lagrangian_initial_state_gradient(solution) -> np.ndarray:
     :func:`initial_costate` (equal to it, and to -lam_x of the initial state
     at a KKT point), for cross-checking the mappings."""
     t = solution.transcribed
-    w, f, g = t.nlp["x"], t.nlp["f"], t.nlp["g"]
-    lam = ca.MX.sym("lam", g.numel())
-    grad = ca.Function("grad", [w, lam], [ca.gradient(f + ca.dot(lam, g), w)])
-    return np.asarray(grad(solution.w, solution.lam_g)).ravel()[: t.x_shape[0]]
+    lam = ca.MX.sym("lam", t.g.numel())
+    grad = ca.Function("grad", [t.w, lam], [ca.gradient(t.f + ca.dot(lam, t.g), t.w)])
+    first = t.layout.states_slice.start + np.arange(t.layout.nx)
+    return np.asarray(grad(solution.w, solution.lam_g)).ravel()[first]

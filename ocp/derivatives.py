@@ -163,36 +163,35 @@ def _unique_pattern(rows: np.ndarray, cols: np.ndarray, nrow: int):
 def assemble(
     d: PointDerivatives,
     transcription,
-    xs: ca.MX,
-    us: ca.MX,
-    data: np.ndarray,
-    h: float,
-    held=(),
+    layout,
+    graph,
     parallelization: str = "serial",
     threads: int = 1,
 ) -> dict[str, ca.Function]:
     """IPOPT's ``grad_f``, ``jac_g`` and ``hess_lag`` for the NLP of
-    `transcription` over states `xs` (nx, ns) and controls `us` (nu, nc),
-    with per-point data (n_data, nc) and initial slopes held for the state
-    rows `held`."""
-    nx, ns = xs.shape
-    nu, nc = us.shape
+    `transcription` laid out as `layout` (:class:`~mrsolve.ocp.layout.Layout`)
+    over the states and controls of `graph` (:class:`~mrsolve.ocp.nlp.PointGraph`)."""
+    if layout.n_theta:
+        raise NotImplementedError("assembled derivatives of static parameters")
+    xs, us, data, h = graph.states, graph.controls, graph.data, graph.step
+    nx, ns = layout.nx, layout.state_points
+    nu, nc = layout.nu, layout.control_points
     nz = nx + nu
     csi = np.asarray(transcription.control_state_index())
     # Global index of each point's z = [x; u] in w = [vec(X); vec(U)].
     sel = np.empty((nc, nz), dtype=np.int64)
-    sel[:, :nx] = csi[:, None] * nx + np.arange(nx)[None, :]
-    sel[:, nx:] = nx * ns + np.arange(nc)[:, None] * nu + np.arange(nu)[None, :]
-    nw = nx * ns + nu * nc
-    a_x, a_d, ndef = _linear_maps(transcription, nx, ns, nc, h, held)
-    nq = d.jac_sparsity.size1()
-    npath = nq - nx
-    ng = a_x.shape[0] + npath * nc
+    sel[:, :nx] = layout.states_slice.start + csi[:, None] * nx + np.arange(nx)[None, :]
+    sel[:, nx:] = layout.controls_slice.start + np.arange(nc)[:, None] * nu + np.arange(nu)
+    nw = layout.n_w
+    a_x, a_d, ndef = _linear_maps(transcription, nx, ns, nc, h, layout.held)
+    assert ndef == layout.n_defects, "the transcription's defects disagree with the layout"
+    npath = layout.n_path
+    ng = layout.n_g
 
     def g_row(r):
         """Row in g of row `r` of the linear maps (the initial slopes follow
         the path constraints)."""
-        return np.where(r < ndef, r, r + npath * nc)
+        return np.where(r < ndef, r, r - ndef + layout.initial_slice.start)
 
     weights = np.asarray(transcription.quadrature(ca.DM.eye(nc), h)).ravel()
 
@@ -221,7 +220,7 @@ def assemble(
     )
     m1 = (a_d @ scatter).tocoo()
     ep = e[~is_xdot]
-    prow = ndef + c_of[ep] * npath + (jr[k_of[ep]] - nx)
+    prow = layout.path_slice.start + c_of[ep] * npath + (jr[k_of[ep]] - nx)
     ax = a_x.tocoo()
     rows = np.concatenate([g_row(m1.row), prow, g_row(ax.row)])
     cols = np.concatenate([colsel[m1.col], colsel[ep], ax.col])
@@ -251,10 +250,9 @@ def assemble(
     # ---- Hessian of the Lagrangian -----------------------------------------------
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", ng)
-    end = ndef + npath * nc
-    lam_lin = ca.vertcat(lam_g[:ndef], lam_g[end:])
+    lam_lin = ca.vertcat(lam_g[layout.defects_slice], lam_g[layout.initial_slice])
     mu = ca.reshape(ca.mtimes(ca.DM(a_d.T.tocsc()), lam_lin), nx, nc)
-    nu_ = ca.reshape(lam_g[ndef:end], npath, nc)
+    nu_ = ca.reshape(lam_g[layout.path_slice], npath, nc)
     sigma = lam_f * ca.DM(weights).T
     hnz = mapped(d.hess)(xc, us, pdata, sigma, ca.vertcat(mu, nu_))
     hr, hc = (np.asarray(v, dtype=np.int64) for v in d.hess_sparsity.get_triplet())

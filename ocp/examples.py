@@ -8,7 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from mrsolve.models.exceptions import OptionError
 from mrsolve.models.paths import data_dir
+
+from .problem import ProblemSpec
 
 __all__ = ["Example", "EXAMPLES", "example"]
 
@@ -25,7 +28,6 @@ class Example:
         t0, t1: The gait cycle [s] (right heel strikes).
         coordinates: Coordinates whose inverse dynamics moments the muscles
             must produce.
-        side_suffix: Muscles are those ending in it that span a coordinate.
     """
 
     name: str
@@ -36,10 +38,21 @@ class Example:
     t0: float
     t1: float
     coordinates: tuple[str, ...]
-    side_suffix: str = "_r"
 
     def path(self, which: str) -> Path:
         return data_dir() / self.folder / getattr(self, which)
+
+    def spec(self, **changes) -> ProblemSpec:
+        """The example's problem (`changes`: other ProblemSpec fields)."""
+        fields = {
+            "model": self.path("model"),
+            "motion": self.path("ik"),
+            "coordinates": self.coordinates,
+            "t0": self.t0,
+            "t1": self.t1,
+            "loads": self.path("loads"),
+        }
+        return ProblemSpec(**(fields | changes))
 
 
 EXAMPLES: dict[str, Example] = {
@@ -67,7 +80,8 @@ EXAMPLES: dict[str, Example] = {
 
 
 def example(name: str) -> Example:
+    """The example called `name` (OptionError names the others)."""
     try:
         return EXAMPLES[name]
     except KeyError:
-        raise KeyError(f"no example {name!r}; examples: {', '.join(EXAMPLES)}") from None
+        raise OptionError("example", name, ", ".join(EXAMPLES)) from None

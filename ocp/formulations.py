@@ -20,11 +20,22 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import activation_derivative, equilibrium
 
+from .layout import Stack
 from .problem import MuscleRedundancyProblem
 
-__all__ = ["Formulation", "FORMULATIONS", "formulation", "point_function", "moment_arm_pattern"]
+__all__ = [
+    "Formulation",
+    "FORMULATIONS",
+    "formulation",
+    "point_function",
+    "moment_arm_pattern",
+    "data_stack",
+    "data_vector",
+    "bounds",
+]
 
 #: Moment arms below this everywhere in the data are round-off of a muscle
 #: that does not span the coordinate (the geometry's are 0 or ~1e-16 m
@@ -49,21 +60,34 @@ class Formulation:
 
     @property
     def extra_control(self) -> str | None:
+        """Name of the contraction control (``u_f`` or ``u_v``), None for
+        the explicit formulations."""
         if not self.implicit:
             return None
         return "u_f" if self.contraction_state == "tendon_force" else "u_v"
 
-    def control_derivative_rows(self, m: int) -> np.ndarray:
-        """Rows of the per-instant states (2M) whose derivative is a control
-        (the implicit formulations' contraction states)."""
-        return np.arange(m, 2 * m) if self.implicit else np.arange(0)
+    def stacks(self, problem: MuscleRedundancyProblem) -> tuple[Stack, Stack, Stack]:
+        """The per-instant states x, controls u and path constraints of
+        `problem` in this formulation (:mod:`mrsolve.ocp.layout`)."""
+        muscles = np.arange(problem.n_muscles)
+        coords = np.arange(problem.n_coordinates)
+        extra = muscles if self.implicit else ()
+        x = Stack.of(("activation", "muscle", muscles), (self.contraction_state, "muscle", muscles))
+        u = Stack.of(
+            ("excitation", "muscle", muscles),
+            (str(self.extra_control), "muscle", extra),
+            ("reserve", "coordinate", coords),
+        )
+        path = Stack.of(("balance", "coordinate", coords), ("equilibrium", "muscle", extra))
+        return x, u, path
 
-    def state_names(self) -> tuple[str, str]:
-        return ("activation", self.contraction_state)
-
-    def control_names(self) -> tuple[str, ...]:
-        extra = (self.extra_control,) if self.implicit else ()
-        return ("excitation", *extra, "reserve")
+    def control_derivative_rows(self, x: Stack) -> np.ndarray:
+        """Rows of the states `x` whose derivative is a control (the
+        implicit formulations' contraction states)."""
+        if not self.implicit:
+            return np.arange(0)
+        r = x.rows(self.contraction_state)
+        return np.arange(r.start, r.stop)
 
 
 FORMULATIONS = {
@@ -75,15 +99,29 @@ FORMULATIONS = {
 
 
 def formulation(number: int | str) -> Formulation:
+    """The formulation by its number (1 to 4)."""
     try:
         return FORMULATIONS[int(number)]
     except (KeyError, ValueError):
-        raise ValueError(f"formulation must be 1, 2, 3 or 4, got {number!r}") from None
+        raise OptionError("formulation", number, "1, 2, 3 or 4") from None
+
+
+def data_stack(problem: MuscleRedundancyProblem) -> Stack:
+    """The per-instant data p: l_MT [m], v_MT [m/s], moment arms [m]
+    (coordinate after coordinate, each over all muscles), torques [N m]."""
+    m, k = problem.n_muscles, problem.n_coordinates
+    muscles = np.arange(m)
+    return Stack.of(
+        ("length", "muscle", muscles),
+        ("velocity", "muscle", muscles),
+        ("moment_arm", "muscle", np.tile(muscles, k)),
+        ("torque", "coordinate", np.arange(k)),
+    )
 
 
 def data_vector(problem: MuscleRedundancyProblem, times: np.ndarray) -> np.ndarray:
-    """Per-instant data (n_data, n) at `times` [s]: l_MT [m], v_MT [m/s],
-    moment arms [m] (muscle-major within each coordinate) and the torques."""
+    """Per-instant data (n_data, n) at `times` [s], laid out as
+    :func:`data_stack`."""
     d = problem.data.sample(times)
     n = times.size
     arms = d.moment_arm.transpose(0, 2, 1).reshape(n, -1)  # coordinate-major
@@ -98,17 +136,20 @@ def moment_arm_pattern(problem: MuscleRedundancyProblem) -> np.ndarray:
 
 def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Function:
     """CasADi function (x, u, p) -> (xdot, path, cost integrand) at one
-    instant; x = [a; s] (2M), u = [e; (u_F or u_v); e_T], p = data."""
+    instant, laid out as :meth:`Formulation.stacks` and :func:`data_stack`."""
     m, k = problem.n_muscles, problem.n_coordinates
     params = problem.muscles
-    x = ca.SX.sym("x", 2 * m)
-    u = ca.SX.sym("u", (2 if form.implicit else 1) * m + k)
-    p = ca.SX.sym("p", 2 * m + m * k + k)
-    a, s = x[:m], x[m:]
-    e = u[:m]
-    extra = u[m : 2 * m] if form.implicit else None
-    reserve = u[-k:]
-    lmt, vmt = p[:m], p[m : 2 * m]
+    xs, us, _ = form.stacks(problem)
+    ps = data_stack(problem)
+    x = ca.SX.sym("x", xs.size)
+    u = ca.SX.sym("u", us.size)
+    p = ca.SX.sym("p", ps.size)
+    a, s = x[xs.rows("activation")], x[xs.rows(form.contraction_state)]
+    e = u[us.rows("excitation")]
+    extra = u[us.rows(form.extra_control)] if form.implicit else None
+    reserve = u[us.rows("reserve")]
+    lmt, vmt = p[ps.rows("length")], p[ps.rows("velocity")]
+    arm0 = ps.rows("moment_arm").start
     # Moment arms as data, structurally zero where a muscle does not span a
     # coordinate: the moment balance then couples only the muscles that
     # matter, which keeps the KKT systems sparse (e.g. the two legs of
@@ -116,8 +157,8 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
     spans = moment_arm_pattern(problem)
     arms = ca.SX(m, k)
     for i, j in zip(*np.nonzero(spans), strict=True):
-        arms[int(i), int(j)] = p[2 * m + int(j) * m + int(i)]
-    torque = p[2 * m + m * k :]
+        arms[int(i), int(j)] = p[arm0 + int(j) * m + int(i)]
+    torque = p[ps.rows("torque")]
 
     adot = activation_derivative(params, e, a)
     path = []
@@ -153,17 +194,14 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
 
 
 def bounds(problem: MuscleRedundancyProblem, form: Formulation):
-    """(x_lo, x_hi, u_lo, u_hi) per instant."""
+    """((x_lo, x_hi), (u_lo, u_hi)) per instant, by part name: the
+    problem's :class:`~mrsolve.ocp.problem.Bounds` field of the same name."""
+    xs, us, _ = form.stacks(problem)
     b = problem.bounds
-    m, k = problem.n_muscles, problem.n_coordinates
-    second = b.tendon_force if form.contraction_state == "tendon_force" else b.fiber_length
-    x_lo = np.r_[np.full(m, b.activation[0]), np.full(m, second[0])]
-    x_hi = np.r_[np.full(m, b.activation[1]), np.full(m, second[1])]
-    u_lo, u_hi = [np.full(m, b.excitation[0])], [np.full(m, b.excitation[1])]
-    if form.implicit:
-        extra = b.u_f if form.extra_control == "u_f" else b.u_v
-        u_lo.append(np.full(m, extra[0]))
-        u_hi.append(np.full(m, extra[1]))
-    u_lo.append(np.full(k, b.reserve[0]))
-    u_hi.append(np.full(k, b.reserve[1]))
-    return x_lo, x_hi, np.concatenate(u_lo), np.concatenate(u_hi)
+
+    def per_instant(stack: Stack):
+        lo = stack.fill({n: getattr(b, n)[0] for n in stack.names}, 1)[:, 0]
+        hi = stack.fill({n: getattr(b, n)[1] for n in stack.names}, 1)[:, 0]
+        return lo, hi
+
+    return per_instant(xs), per_instant(us)

@@ -12,28 +12,26 @@
 from __future__ import annotations
 
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import equilibrium
 
 __all__ = ["initial_guess", "GUESSES"]
 
 GUESSES = ("arbitrary", "hot")
 
-
-def _clip_rows(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    return np.clip(x, lo[:, None], hi[:, None])
+#: The arbitrary guess by part name (parts not named start at 0).
+ARBITRARY = {"activation": 0.2, "tendon_force": 0.2, "fiber_length": 1.0, "excitation": 0.2}
 
 
 def initial_guess(t, name: str) -> np.ndarray:
-    """The NLP start vector of transcribed problem `t` for guess `name`."""
-    p, form = t.problem, t.form
-    m = p.n_muscles
-    nx, ns = t.x_shape
-    nu, nc = t.u_shape
-    tendon = form.contraction_state == "tendon_force"
+    """The NLP start vector of transcribed problem `t`
+    (:class:`~mrsolve.ocp.nlp.Transcribed`) for guess `name`, within the
+    bounds."""
+    layout, p, form = t.layout, t.problem, t.form
+    ns, nc = layout.state_points, layout.control_points
     if name == "arbitrary":
-        x = np.vstack([np.full((m, ns), 0.2), np.full((m, ns), 0.2 if tendon else 1.0)])
-        u = np.zeros((nu, nc))
-        u[:m] = 0.2
+        x = layout.x.fill({k: v for k, v in ARBITRARY.items() if k in layout.x}, ns)
+        u = layout.u.fill({k: v for k, v in ARBITRARY.items() if k in layout.u}, nc)
     elif name == "hot":
         from .static_optimization import static_optimization
 
@@ -42,22 +40,17 @@ def initial_guess(t, name: str) -> np.ndarray:
         ft = (so.tendon_forces / p.muscles.F_M0).T
         lmt = p.data.sample(t.state_times).length.T
         lm = np.asarray(equilibrium.fiber_length_from_tendon_force(p.muscles, ft.T, lmt.T)).T
-        s = ft if tendon else lm
-        x = np.vstack([a, s])
+        s = ft if form.contraction_state == "tendon_force" else lm
         ci = t.transcription.control_state_index()
-        u_rows = [a[:, ci]]
+        x = layout.x.fill({"activation": a, form.contraction_state: s}, ns)
+        controls = {"excitation": a[:, ci], "reserve": (so.reserves / p.max_reserve).T[:, ci]}
         if form.implicit:
             ds = np.gradient(s, t.state_times, axis=1)[:, ci]
-            if tendon:
-                u_rows.append(ds / p.tendon_force_scale)
+            if form.extra_control == "u_f":
+                controls["u_f"] = ds / p.tendon_force_scale
             else:
-                scale = p.muscles.v_Mmax / p.muscles.l_M0
-                u_rows.append(ds / scale[:, None])
-        u_rows.append((so.reserves / p.max_reserve).T[:, ci])
-        u = np.vstack(u_rows)
+                controls["u_v"] = ds / (p.muscles.v_Mmax / p.muscles.l_M0)[:, None]
+        u = layout.u.fill(controls, nc)
     else:
-        raise ValueError(f"unknown initial guess {name!r}; choose one of {', '.join(GUESSES)}")
-    lbx, ubx = t.lbx, t.ubx
-    x = _clip_rows(x, lbx[:nx], ubx[:nx])
-    u = _clip_rows(u, lbx[nx * ns : nx * ns + nu], ubx[nx * ns : nx * ns + nu])
-    return t.join(x, u)
+        raise OptionError("guess", name, " or ".join(GUESSES))
+    return np.clip(layout.join(x, u), t.lbx, t.ubx)

@@ -1,37 +1,49 @@
 """The muscle redundancy problem, declared apart from its transcription and
 its solution (De Groote et al. 2016, eqs. 8-17).
 
-A :class:`MuscleRedundancyProblem` holds everything the optimal control
-problem needs, as functions of time sampled on demand: muscle-tendon
-lengths and velocities, moment arms and inverse dynamics torques, computed
-beforehand from the kinematics layer (geometry and dynamics are not part of
-the optimization, as in the paper).
+A :class:`ProblemSpec` says what to solve in files and settings (model,
+motion, loads, window, coordinates, bounds, weights); it is what a solve's
+``summary.json`` records and what the command line and batch files fill in.
+:func:`build_problem` turns it into a :class:`MuscleRedundancyProblem`: the
+geometry and torques of the window (from :mod:`mrsolve.kinematics.window`,
+computed before the optimization, as in the paper), the chosen muscles and
+their parameters.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
-from mrsolve.kinematics.external_loads import read_external_loads
-from mrsolve.kinematics.inverse_dynamics import applied_loads, inverse_dynamics
-from mrsolve.kinematics.muscle_paths import path_geometry
-from mrsolve.kinematics.pipeline import Motion, coordinate_splines, generalized_force_label
-from mrsolve.kinematics.storage import Table, read_table
-from mrsolve.models.exceptions import DataFileError, MrsolveError
+from mrsolve.kinematics.filtering import cutoff_frequency
+from mrsolve.kinematics.pipeline import Motion, load_motion
+from mrsolve.kinematics.window import window_data
+from mrsolve.models.exceptions import MrsolveError, OptionError
 from mrsolve.muscles import MuscleParameters
+from mrsolve.muscles.curves import CURVE_SETS
 from scipy.interpolate import CubicSpline
 
-__all__ = ["Bounds", "MuscleRedundancyProblem", "ProblemData", "build_problem"]
+__all__ = ["Bounds", "MuscleRedundancyProblem", "ProblemData", "ProblemSpec", "build_problem"]
 
 #: A muscle spans a coordinate when its moment arm exceeds this anywhere [m].
 MOMENT_ARM_THRESHOLD = 1e-4
 
 
+def _pair(name: str, value) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise OptionError(name, value, "a pair (min, max) of numbers") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise OptionError(name, value, "finite (min, max) with min <= max")
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class Bounds:
-    """Bounds and constants of the paper (its defaults).
+    """Bounds of the paper (its defaults).
 
     Attributes:
         excitation: (min, max) of muscle excitations e [-].
@@ -52,6 +64,153 @@ class Bounds:
     fiber_length: tuple[float, float] = (0.2, 1.8)
     u_f: tuple[float, float] = (-50.0, 50.0)
     u_v: tuple[float, float] = (-1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, _pair(f"{f.name} bounds", getattr(self, f.name)))
+        for name in ("excitation", "activation"):
+            lo, hi = getattr(self, name)
+            if lo < 0 or hi > 1:
+                raise OptionError(f"{name} bounds", (lo, hi), "bounds within [0, 1]")
+        if self.fiber_length[0] <= 0:
+            raise OptionError("fiber_length bounds", self.fiber_length, "a lower bound > 0")
+
+    def to_dict(self) -> dict:
+        return {k: list(v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """A problem in files and settings.
+
+    Attributes:
+        model: The OpenSim model (.osim).
+        motion: Its motion (.mot/.sto, inverse kinematics).
+        coordinates: Coordinates whose generalized forces the muscles
+            produce.
+        t0, t1: Reported window [s] (None: the motion's first or last frame).
+        loads: ExternalLoads `.xml` for inverse dynamics; or
+        id_file: an inverse dynamics `.sto` to use instead (neither:
+            inverse dynamics without external loads).
+        muscles: Muscle names (None: every muscle whose moment arm about a
+            chosen coordinate exceeds 0.1 mm somewhere in the window).
+        pad_frames: The solved window extends the reported one by this many
+            motion frames at each end (the paper's 5), fewer where the motion
+            ends.
+        cutoff_hz: Low-pass cutoff of the coordinates [Hz]; None or negative:
+            no filter.
+        curves: Muscle curves, ``paper`` or ``opensim``.
+        bounds: Variable bounds.
+        weight: w of eq. 8, the weight of squared reserve inputs [-].
+        max_reserve: T_max of eq. 11 [N m].
+        tendon_force_scale: s_F of eq. 14 [1/s].
+        tau_a, tau_d: Activation and deactivation time constants [s] (None:
+            the paper's 0.015 and 0.060).
+        kT: Tendon stiffness parameter [-] replacing the curves' (None: keep).
+        fiber_damping: Fiber damping [-] (OpenSim's DGF property; 0 in the
+            paper).
+        ignore_unsupported: Drop model elements mrsolve does not model, with
+            a warning, instead of refusing the model.
+    """
+
+    model: str
+    motion: str
+    coordinates: tuple[str, ...]
+    t0: float | None = None
+    t1: float | None = None
+    loads: str | None = None
+    id_file: str | None = None
+    muscles: tuple[str, ...] | None = None
+    pad_frames: int = 5
+    cutoff_hz: float | None = 6.0
+    curves: str = "paper"
+    bounds: Bounds = field(default_factory=Bounds)
+    weight: float = 1000.0
+    max_reserve: float = 150.0
+    tendon_force_scale: float = 10.0
+    tau_a: float | None = None
+    tau_d: float | None = None
+    kT: float | None = None
+    fiber_damping: float = 0.0
+    ignore_unsupported: bool = False
+
+    def __post_init__(self) -> None:
+        def path(value):
+            return None if value in (None, "") else str(value)
+
+        object.__setattr__(self, "model", str(self.model))
+        object.__setattr__(self, "motion", str(self.motion))
+        object.__setattr__(self, "loads", path(self.loads))
+        object.__setattr__(self, "id_file", path(self.id_file))
+        coords = (self.coordinates,) if isinstance(self.coordinates, str) else self.coordinates
+        object.__setattr__(self, "coordinates", tuple(coords))
+        if not self.coordinates:
+            raise OptionError("coordinates", self.coordinates, "at least one coordinate")
+        if self.muscles is not None:
+            object.__setattr__(self, "muscles", tuple(self.muscles) or None)
+        if self.loads and self.id_file:
+            raise OptionError("loads", self.loads, "loads or an inverse dynamics file, not both")
+        for name in ("t0", "t1"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(float(v)):
+                raise OptionError(name, v, "a finite time [s]")
+        if self.t0 is not None and self.t1 is not None and not self.t1 > self.t0:
+            raise OptionError("t1", self.t1, f"a time after t0 = {self.t0} s")
+        if int(self.pad_frames) != self.pad_frames or self.pad_frames < 0:
+            raise OptionError("pad", self.pad_frames, "a number of frames >= 0")
+        object.__setattr__(self, "cutoff_hz", cutoff_frequency(self.cutoff_hz))
+        if self.curves not in CURVE_SETS:
+            raise OptionError("curves", self.curves, " or ".join(CURVE_SETS))
+        if not isinstance(self.bounds, Bounds):
+            object.__setattr__(self, "bounds", Bounds(**dict(self.bounds)))
+        for name in ("weight", "max_reserve", "tendon_force_scale"):
+            if not float(getattr(self, name)) > 0:
+                raise OptionError(name, getattr(self, name), "a number > 0")
+        for name in ("tau_a", "tau_d", "kT"):
+            v = getattr(self, name)
+            if v is not None and not float(v) > 0:
+                raise OptionError(name, v, "a number > 0 (or none for the default)")
+        if not float(self.fiber_damping) >= 0:
+            raise OptionError("fiber_damping", self.fiber_damping, "a number >= 0")
+
+    def with_(self, **changes) -> ProblemSpec:
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-ready; inverted by :meth:`from_dict`."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["coordinates"] = list(self.coordinates)
+        d["muscles"] = None if self.muscles is None else list(self.muscles)
+        d["bounds"] = self.bounds.to_dict()
+        return d
+
+    @staticmethod
+    def from_dict(d: dict) -> ProblemSpec:
+        """The spec of :meth:`to_dict`'s dict; unknown keys are refused
+        (OptionError), missing ones take their defaults."""
+        known = {f.name for f in fields(ProblemSpec)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise OptionError(unknown[0], d[unknown[0]], f"one of {', '.join(sorted(known))}")
+        d = dict(d)
+        if isinstance(d.get("bounds"), dict):
+            d["bounds"] = Bounds(**{k: tuple(v) for k, v in d["bounds"].items()})
+        return ProblemSpec(**d)
+
+    def resolved(self) -> ProblemSpec:
+        """The same spec with absolute file paths (for records read from
+        another folder)."""
+
+        def absolute(p):
+            return None if p is None else str(Path(p).resolve())
+
+        return replace(
+            self,
+            model=absolute(self.model),
+            motion=absolute(self.motion),
+            loads=absolute(self.loads),
+            id_file=absolute(self.id_file),
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +241,16 @@ class ProblemData:
 
         return ProblemData(t, s(self.length), s(self.velocity), s(self.moment_arm), s(self.torque))
 
+    def subset(self, muscles: np.ndarray, coordinates: np.ndarray) -> ProblemData:
+        """The data of some muscles and coordinates (indices)."""
+        return ProblemData(
+            self.times,
+            self.length[:, muscles],
+            self.velocity[:, muscles],
+            self.moment_arm[:, muscles][:, :, coordinates],
+            self.torque[:, coordinates],
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class MuscleRedundancyProblem:
@@ -96,8 +265,9 @@ class MuscleRedundancyProblem:
         max_reserve: T_max of eq. 11 [N m].
         tendon_force_scale: s_F of eq. 14 [1/s].
         bounds: Variable bounds.
-        source: Where the problem came from (model, motion, loads files), for
-            the record and the viewer.
+        spec: What it was built from (None for a problem made in code).
+        solved: (start, end) of the solved window [s] within the data
+            (None: the data's first and last frame).
     """
 
     muscles: MuscleParameters
@@ -109,7 +279,8 @@ class MuscleRedundancyProblem:
     max_reserve: float = 150.0
     tendon_force_scale: float = 10.0
     bounds: Bounds = field(default_factory=Bounds)
-    source: dict = field(default_factory=dict)
+    spec: ProblemSpec | None = None
+    solved: tuple[float, float] | None = None
 
     @property
     def n_muscles(self) -> int:
@@ -121,114 +292,75 @@ class MuscleRedundancyProblem:
 
     @property
     def solve_t0(self) -> float:
-        return float(self.data.times[0])
+        """Start of the solved window [s]."""
+        return float(self.data.times[0] if self.solved is None else self.solved[0])
 
     @property
     def solve_t1(self) -> float:
-        return float(self.data.times[-1])
+        """End of the solved window [s]."""
+        return float(self.data.times[-1] if self.solved is None else self.solved[1])
 
     def with_(self, **changes) -> MuscleRedundancyProblem:
         """A copy with some fields changed (e.g. ``bounds=...``)."""
         return replace(self, **changes)
 
 
-def _select_muscles(motion: Motion, coords: list[int], names, arms: np.ndarray) -> list[str]:
-    if names is not None:
-        for n in names:
-            motion.model.muscle(n)
-        return list(names)
-    spans = np.abs(arms[:, :, coords]).max(axis=(0, 2)) > MOMENT_ARM_THRESHOLD
-    return [m for m, s in zip(motion.model.muscle_names, spans, strict=True) if s]
-
-
-def build_problem(
-    motion: Motion,
-    coordinates: tuple[str, ...],
-    t0: float,
-    t1: float,
-    *,
-    loads: str | Path | None = None,
-    id_file: str | Path | None = None,
-    muscles: tuple[str, ...] | None = None,
-    extend_frames: int = 5,
-    cutoff_hz: float | None = 6.0,
-    curves: str = "paper",
-    **options,
-) -> MuscleRedundancyProblem:
-    """Declare the problem from a model and motion.
+def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedundancyProblem:
+    """The problem `spec` declares.
 
     Args:
-        motion: From :func:`mrsolve.kinematics.pipeline.load_motion`.
-        coordinates: Coordinates whose generalized forces the muscles produce.
-        t0, t1: Reported window [s]; the solved window extends it by
-            `extend_frames` motion frames at each end (the paper's 5).
-        loads: ExternalLoads `.xml` for inverse dynamics; or
-        id_file: an inverse dynamics `.sto` to use instead.
-        muscles: Muscle names (default: every muscle whose moment arm about
-            a chosen coordinate exceeds 0.1 mm somewhere in the window).
-        cutoff_hz: Low-pass cutoff of the coordinates [Hz] (None: none).
-        curves: ``paper`` or ``opensim`` muscle curves.
-        **options: Other :class:`MuscleRedundancyProblem` fields (weight,
-            max_reserve, bounds, ...) and MuscleParameters options (tau_a,
-            tau_d, kT, fiber_damping) passed to :meth:`MuscleParameters.from_model`.
+        spec: The problem's files and settings.
+        motion: `spec`'s model and motion, when already loaded
+            (:func:`mrsolve.kinematics.pipeline.load_motion`).
     """
+    if motion is None:
+        motion = load_motion(spec.model, spec.motion, ignore_unsupported=spec.ignore_unsupported)
+    window = window_data(
+        motion,
+        spec.coordinates,
+        spec.t0,
+        spec.t1,
+        pad_frames=int(spec.pad_frames),
+        loads=spec.loads,
+        id_file=spec.id_file,
+        cutoff_hz=spec.cutoff_hz,
+    )
     model = motion.model
-    for c in coordinates:
-        try:
-            model.coordinate(c)
-        except KeyError as e:
-            raise DataFileError(model.source, str(e.args[0])) from None
-    times_all = motion.table.times
-    idx = motion.window(t0, t1)
-    lo = max(int(idx[0]) - extend_frames, 0)
-    hi = min(int(idx[-1]) + extend_frames, times_all.size - 1)
-    times = times_all[lo : hi + 1]
-    _, evaluate = coordinate_splines(motion, cutoff_hz)
-    q, qd = evaluate(times, 0), evaluate(times, 1)
-    geo = path_geometry(motion.skeleton, q, qd)
-    ci = [model.coordinate_names.index(c) for c in coordinates]
-    names = _select_muscles(motion, ci, muscles, geo.moment_arm)
-    if not names:
-        raise MrsolveError(f"no muscle spans {', '.join(coordinates)}")
-    mi = [model.muscle_names.index(m) for m in names]
-    if id_file is not None:
-        torque = _torques_from_file(model, id_file, coordinates, times)
+    if spec.muscles is not None:
+        for name in spec.muscles:
+            if name not in window.muscles:
+                raise OptionError("muscles", name, f"muscles of {model.source}")
+        names = list(spec.muscles)
     else:
-        qdd = evaluate(times, 2)
-        al = ()
-        if loads is not None:
-            al = applied_loads(motion.skeleton, read_external_loads(loads), times, q)
-        torque = inverse_dynamics(motion.skeleton, q, qd, qdd, al)[:, ci]
-    param_opts = {
-        k: options.pop(k) for k in ("tau_a", "tau_d", "kT", "fiber_damping") if k in options
-    }
-    params = MuscleParameters.from_model(model, names, curves=curves, **param_opts)
+        spans = np.abs(window.moment_arm).max(axis=(0, 2)) > MOMENT_ARM_THRESHOLD
+        names = [m for m, s in zip(window.muscles, spans, strict=True) if s]
+    if not names:
+        raise MrsolveError(f"no muscle of {model.source} spans {', '.join(spec.coordinates)}")
+    mi = [window.muscles.index(m) for m in names]
+    params = MuscleParameters.from_model(
+        model,
+        names,
+        curves=spec.curves,
+        tau_a=spec.tau_a,
+        tau_d=spec.tau_d,
+        kT=spec.kT,
+        fiber_damping=spec.fiber_damping,
+    )
     data = ProblemData(
-        times, geo.length[:, mi], geo.velocity[:, mi], geo.moment_arm[:, mi][:, :, ci], torque
-    )
-    source = {
-        "model": str(Path(model.source).resolve()),
-        "motion": str(Path(motion.table.source).resolve()) if motion.table.source else "",
-        "loads": str(Path(loads).resolve()) if loads else "",
-        "id": str(Path(id_file).resolve()) if id_file else "",
-        "cutoff_hz": cutoff_hz,
-        "curves": curves,
-    }
+        window.times, window.length, window.velocity, window.moment_arm, window.torque
+    ).subset(np.asarray(mi), np.arange(len(spec.coordinates)))
+    times = motion.table.times
+    t0 = float(times[0] if spec.t0 is None else spec.t0)
+    t1 = float(times[-1] if spec.t1 is None else spec.t1)
     return MuscleRedundancyProblem(
-        params, tuple(coordinates), data, float(t0), float(t1), source=source, **options
+        params,
+        spec.coordinates,
+        data,
+        t0,
+        t1,
+        weight=float(spec.weight),
+        max_reserve=float(spec.max_reserve),
+        tendon_force_scale=float(spec.tendon_force_scale),
+        bounds=spec.bounds,
+        spec=spec,
     )
-
-
-def _torques_from_file(model, path, coordinates, times) -> np.ndarray:
-    table: Table = read_table(path)
-    cols = []
-    for c in coordinates:
-        label = generalized_force_label(model, c)
-        cols.append(table.column(label if label in table.labels else c))
-    if times[0] < table.times[0] - 1e-6 or times[-1] > table.times[-1] + 1e-6:
-        raise DataFileError(
-            str(path),
-            f"inverse dynamics cover {table.times[0]} s to {table.times[-1]} s; the problem "
-            f"needs {times[0]} s to {times[-1]} s",
-        )
-    return CubicSpline(table.times, np.column_stack(cols), axis=0)(times)

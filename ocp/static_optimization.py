@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from mrsolve.kinematics.storage import Table
 from mrsolve.muscles import equilibrium
 
 from .problem import MuscleRedundancyProblem
+from .solution import SUCCESS
 
 __all__ = ["StaticSolution", "static_optimization"]
 
@@ -63,19 +63,7 @@ class StaticSolution:
 
     @property
     def converged(self) -> bool:
-        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-    def tables(self) -> dict[str, Table]:
-        rlab = tuple(f"{c}_reserve" for c in self.coordinates)
-        return {
-            "activations.sto": Table(
-                self.times, self.muscles, self.activations, name="activations"
-            ),
-            "tendon_forces.sto": Table(
-                self.times, self.muscles, self.tendon_forces, name="tendon_forces"
-            ),
-            "reserves.sto": Table(self.times, rlab, self.reserves, name="reserves"),
-        }
+        return self.status in SUCCESS
 
 
 def static_optimization(

@@ -22,11 +22,8 @@ needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared data not found
 def example_problem(name: str, coordinates: tuple[str, ...] | None = None):
     """The muscle redundancy problem of example `name` (its files, window
     and loads), balancing `coordinates` (default: the example's)."""
-    from mrsolve.kinematics.pipeline import load_motion
     from mrsolve.ocp.examples import example
     from mrsolve.ocp.problem import build_problem
 
     ex = example(name)
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    coords = coordinates or ex.coordinates
-    return build_problem(motion, coords, ex.t0, ex.t1, loads=ex.path("loads"))
+    return build_problem(ex.spec(coordinates=coordinates or ex.coordinates))

@@ -3,7 +3,7 @@
 Every case takes copies of the real gait10dof18musc files (model, IK motion,
 ExternalLoads xml and its data file) in pytest's ``tmp_path``, breaks one
 thing in the copy, and runs ``mrsolve`` on it: in-process through
-:func:`mrsolve.ocp.cli.main` with ``capsys``, and (a few cases) as the
+:func:`mrsolve.viz.cli.main` with ``capsys``, and (a few cases) as the
 installed ``mrsolve`` console script in a subprocess.
 
 A refused input must give exit code 2 and exactly one line on stderr,
@@ -45,7 +45,7 @@ from mrsolve.models.exceptions import (
     UnsupportedElementError,
 )
 from mrsolve.models.paths import data_dir
-from mrsolve.ocp.cli import main
+from mrsolve.viz.cli import main
 
 
 def _data() -> Path:

@@ -19,14 +19,15 @@ import json
 import casadi as ca
 import numpy as np
 import pytest
-from mrsolve.kinematics.pipeline import load_motion
-from mrsolve.ocp.blocks import blocks, constraint_index, subproblem, variable_index
-from mrsolve.ocp.cli import main
+from mrsolve.ocp.blocks import blocks, subproblem
 from mrsolve.ocp.examples import example
 from mrsolve.ocp.formulations import formulation
+from mrsolve.ocp.nlp import transcribe
+from mrsolve.ocp.output import solution_summary
 from mrsolve.ocp.problem import build_problem
-from mrsolve.ocp.solver import SolverOptions, solve, transcribe
+from mrsolve.ocp.solver import SolverOptions, solve
 from mrsolve.ocp.transcription import make
+from mrsolve.viz.cli import main
 
 LEG = ("hip_flexion", "knee_angle", "ankle_angle")
 BOTH_LEGS = tuple(f"{c}_{side}" for side in "rl" for c in LEG)
@@ -47,9 +48,7 @@ SAME_MULTIPLIER_TOL = 1e-4
 
 @pytest.fixture(scope="module")
 def problem():
-    ex = example("gait10dof18musc")
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    return build_problem(motion, BOTH_LEGS, ex.t0, ex.t1, loads=ex.path("loads"))
+    return build_problem(example("gait10dof18musc").spec(coordinates=BOTH_LEGS))
 
 
 def test_blocks_are_the_legs(problem):
@@ -83,8 +82,8 @@ def test_whole_nlp_is_the_sum_of_the_blocks(problem, number):
     t = transcribe(problem, form, tr)
     n_w, n_g = t.nlp["x"].numel(), t.nlp["g"].numel()
     parts = blocks(problem)
-    iw = np.concatenate([variable_index(t, b) for b in parts])
-    ig = np.concatenate([constraint_index(t, b) for b in parts])
+    iw = np.concatenate([t.layout.variable_index(b.muscles, b.coordinates) for b in parts])
+    ig = np.concatenate([t.layout.constraint_index(b.muscles, b.coordinates) for b in parts])
     assert np.array_equal(np.sort(iw), np.arange(n_w))
     assert np.array_equal(np.sort(ig), np.arange(n_g))
 
@@ -96,12 +95,15 @@ def test_whole_nlp_is_the_sum_of_the_blocks(problem, number):
     for b in parts:
         tb = transcribe(subproblem(problem, b), form, tr)
         fb, gb = ca.Function("b", [tb.nlp["x"]], [tb.nlp["f"], tb.nlp["g"]])(
-            w[variable_index(t, b)]
+            w[t.layout.variable_index(b.muscles, b.coordinates)]
         )
         np.testing.assert_allclose(
-            np.asarray(gb).ravel(), g_all[constraint_index(t, b)], rtol=EVAL_TOL, atol=EVAL_TOL
+            np.asarray(gb).ravel(),
+            g_all[t.layout.constraint_index(b.muscles, b.coordinates)],
+            rtol=EVAL_TOL,
+            atol=EVAL_TOL,
         )
-        np.testing.assert_allclose(tb.lbx, t.lbx[variable_index(t, b)])
+        np.testing.assert_allclose(tb.lbx, t.lbx[t.layout.variable_index(b.muscles, b.coordinates)])
         f_sum += float(fb)
     assert f_sum == pytest.approx(float(f_all[0]), rel=EVAL_TOL)
 
@@ -114,15 +116,15 @@ def test_blocks_reach_the_whole_problems_optimum(problem, record_property):
     )
     assert split.converged and whole.converged
     assert len(split.blocks) == 2 and not whole.blocks
-    assert split.iterations == max(b["iterations"] for b in split.blocks)
-    assert split.objective == pytest.approx(sum(b["objective"] for b in split.blocks), rel=1e-12)
-    record_property("iterations", [b["iterations"] for b in split.blocks] + [whole.iterations])
+    assert split.iterations == max(b.iterations for b in split.blocks)
+    assert split.objective == pytest.approx(sum(b.objective for b in split.blocks), rel=1e-12)
+    record_property("iterations", [b.iterations for b in split.blocks] + [whole.iterations])
     assert split.objective == pytest.approx(whole.objective, rel=SAME_OBJECTIVE_RTOL)
     rms = float(np.sqrt(np.mean((split.activations - whole.activations) ** 2)))
     record_property("activation_rms", rms)
     assert rms < SAME_ACTIVATION_RMS
     assert np.abs(split.lam_g - whole.lam_g).max() < SAME_MULTIPLIER_TOL
-    summary = split.summary()
+    summary = solution_summary(split)
     assert [b["muscles"] for b in summary["blocks"]] == [9, 9]
 
 

@@ -26,7 +26,8 @@ import pytest
 from mrsolve.ocp.derivatives import assemble, point_derivatives
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.guess import initial_guess
-from mrsolve.ocp.solver import SolverOptions, solve, transcribe
+from mrsolve.ocp.nlp import transcribe
+from mrsolve.ocp.solver import SolverOptions, solve
 from mrsolve.ocp.transcription import make
 from shared_data import example_problem
 
@@ -66,16 +67,7 @@ def _dense(m) -> np.ndarray:
 @pytest.mark.parametrize("number", [1, 2, 3, 4])
 def test_assembled_equals_casadi(problem, number, transcription):
     t = transcribe(problem, formulation(number), make(transcription, INTERVALS))
-    parts = t.parts
-    fns = assemble(
-        point_derivatives(parts["fn"]),
-        t.transcription,
-        parts["xs"],
-        parts["us"],
-        parts["data"],
-        parts["h"],
-        t.held,
-    )
+    fns = assemble(point_derivatives(t.graph.function), t.transcription, t.layout, t.graph)
     rng = np.random.default_rng(number)
     # Near the hot guess: a plausible point, where the explicit formulations'
     # inverse force-velocity curve is finite (far from it CasADi's reverse
@@ -109,11 +101,14 @@ def test_initial_slope_rows(problem, number):
     m = problem.n_muscles
     lgr = transcribe(problem, form, make("lgr", INTERVALS))
     trap = transcribe(problem, form, make("trapezoidal", INTERVALS))
-    assert lgr.n_initial == (m if form.implicit else 0)
-    assert list(form.control_derivative_rows(m)) == (list(range(m, 2 * m)) if form.implicit else [])
-    assert trap.n_initial == 0
+    assert lgr.layout.n_initial == (m if form.implicit else 0)
+    held = list(lgr.layout.held)
+    assert held == (list(range(m, 2 * m)) if form.implicit else [])
+    assert list(form.control_derivative_rows(lgr.layout.x)) == held
+    assert trap.layout.n_initial == 0
     # With the initial state imposed (the costate check) nothing is held.
-    assert transcribe(problem, form, make("lgr", INTERVALS), free_start=False).n_initial == 0
+    fixed = transcribe(problem, form, make("lgr", INTERVALS), free_start=False)
+    assert fixed.layout.n_initial == 0
 
 
 def test_initial_slope_held_at_the_solution(problem):

@@ -21,6 +21,7 @@ from mrsolve.kinematics.filtering import (
     prepare_table,
 )
 from mrsolve.kinematics.storage import read_table
+from mrsolve.models.exceptions import OptionError
 
 # Parity with OpenSim 4.6 on subject01_walk_IK.mot. Both sides compute the
 # same operations in double precision; the differences left are round-off
@@ -155,7 +156,7 @@ def test_disabled_filter_and_bad_cutoffs() -> None:
     np.testing.assert_array_equal(a.times, t)  # no padding, no resampling
     np.testing.assert_array_equal(a.evaluate(t), b.evaluate(t))
     for bad in (0.0, float("nan")):
-        with pytest.raises(ValueError, match="cutoff"):
+        with pytest.raises(OptionError, match="cutoff"):
             prepare_coordinates(t, y, bad)
 
 

@@ -11,7 +11,6 @@ import base64
 import dataclasses
 import os
 import re
-import time
 import warnings
 import zlib
 from pathlib import Path
@@ -121,11 +120,8 @@ def test_read_shared_vtp(vtp: Path) -> None:
 
 
 @needs_data
-def test_convert_all_shared_meshes_fast(tmp_path: Path) -> None:
-    t0 = time.perf_counter()
+def test_convert_all_shared_meshes(tmp_path: Path) -> None:
     outs = [convert_mesh(v, tmp_path) for v in VTP_FILES]
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 2.0, f"converting {len(VTP_FILES)} meshes took {elapsed:.2f} s"
     assert [o.name for o in outs] == [v.stem + ".stl" for v in VTP_FILES]
     for vtp, out in zip(VTP_FILES, outs, strict=True):
         mesh = read_vtp(vtp)

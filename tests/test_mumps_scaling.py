@@ -16,15 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mrsolve.models.exceptions import OptionError
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.guess import initial_guess
-from mrsolve.ocp.solver import (
-    BADLY_SCALED_START,
-    SolverOptions,
-    nlpsol_options,
-    start_violation,
-    transcribe,
-)
+from mrsolve.ocp.nlp import transcribe
+from mrsolve.ocp.solver import BADLY_SCALED_START, SolverOptions, nlpsol_options, start_violation
 from mrsolve.ocp.transcription import make
 from shared_data import example_problem
 
@@ -73,6 +69,6 @@ def test_forced_and_refused(simple):
     w0 = initial_guess(t, "arbitrary")
     assert _scaling(t, w0, mumps_scaling="on") == 8
     assert _scaling(t, None) == 0  # no start known: unscaled
-    with pytest.raises(ValueError, match="mumps_scaling"):
+    with pytest.raises(OptionError, match="mumps_scaling"):
         _scaling(t, w0, mumps_scaling="sometimes")
     assert np.isfinite(start_violation(t, w0))

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import pytest
 from mrsolve.ocp.formulations import formulation
-from mrsolve.ocp.solver import SolverOptions, nlpsol_options, objective_scale, solve, transcribe
+from mrsolve.ocp.nlp import transcribe
+from mrsolve.ocp.solver import SolverOptions, nlpsol_options, objective_scale, solve
 from mrsolve.ocp.transcription import make
 from shared_data import example_problem
 

@@ -61,11 +61,12 @@ from mrsolve.kinematics.pipeline import (
 )
 from mrsolve.kinematics.storage import read_table
 from mrsolve.muscles import activation_derivative
-from mrsolve.ocp.cli import main
 from mrsolve.ocp.examples import example
+from mrsolve.ocp.output import static_tables, write_solution
 from mrsolve.ocp.problem import MOMENT_ARM_THRESHOLD, build_problem
 from mrsolve.ocp.solver import SolverOptions, solve
 from mrsolve.ocp.static_optimization import static_optimization
+from mrsolve.viz.cli import main
 
 EXAMPLE = "gait10dof18musc"
 RIGHT_LEG = (
@@ -170,7 +171,7 @@ def motion(ex):
 
 @pytest.fixture(scope="module")
 def problem(ex, motion):
-    return build_problem(motion, ex.coordinates, ex.t0, ex.t1, loads=ex.path("loads"))
+    return build_problem(ex.spec(), motion)
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +184,7 @@ def solved(problem):
         if (number, guess) not in cache:
             cache[number, guess] = solve(
                 problem,
-                formulation_number=number,
+                formulation=number,
                 intervals=INTERVALS,
                 guess=guess,
                 options=SolverOptions(verbose=False),
@@ -242,13 +243,8 @@ def test_torques_are_inverse_dynamics_at_those_frames(problem, motion, ex):
 def test_torques_from_an_id_file(problem, motion, ex):
     """With OpenSim's ID file instead of the loads, the torques agree with
     ours to the parity of the kinematics layer (seen: 2e-4 N m)."""
-    other = build_problem(
-        motion,
-        ex.coordinates,
-        ex.t0,
-        ex.t1,
-        id_file=ex.path("model").parent / "subject01_walk_ID.sto",
-    )
+    id_file = ex.path("model").parent / "subject01_walk_ID.sto"
+    other = build_problem(ex.spec(loads=None, id_file=id_file), motion)
     np.testing.assert_array_equal(other.data.times, problem.data.times)
     np.testing.assert_allclose(other.data.torque, problem.data.torque, rtol=0, atol=1e-3)
 
@@ -333,7 +329,7 @@ def test_no_extension_reports_only_collocated_mesh_points(motion, ex):
     reported; every reported row balances."""
     frames = motion.table.times
     t0, t1 = frames[frames >= ex.t0][0], frames[frames <= ex.t1][-1]
-    p = build_problem(motion, ex.coordinates, t0, t1, loads=ex.path("loads"), extend_frames=0)
+    p = build_problem(ex.spec(t0=t0, t1=t1, pad_frames=0), motion)
     assert p.solve_t0 == t0
     sol = solve(p, intervals=CLI_INTERVALS, options=SolverOptions(verbose=False))
     assert sol.converged
@@ -382,7 +378,7 @@ def test_formulation_2_from_the_arbitrary_guess(problem, solved, record_property
     bounds; F4's bound on u_v is not active)."""
     sol = solve(
         problem,
-        formulation_number=2,
+        formulation=2,
         intervals=INTERVALS,
         guess="arbitrary",
         options=SolverOptions(verbose=False, max_iterations=F2_MAX_ITERATIONS),
@@ -420,7 +416,7 @@ def test_static_optimization(problem, static):
     )
     assert np.abs(residual).max() < BALANCE_TOL
     assert np.abs(so.reserves).max() < MAX_RESERVE
-    assert set(so.tables()) == {"activations.sto", "tendon_forces.sto", "reserves.sto"}
+    assert set(static_tables(so)) == {"activations.sto", "tendon_forces.sto", "reserves.sto"}
 
 
 def test_static_optimization_default_times(problem):
@@ -475,7 +471,7 @@ def _check_results(out, muscles, coordinates, t0, t1) -> dict:
 
 def test_solution_write(solved, tmp_path):
     sol = solved(3)
-    paths = sol.write(tmp_path)
+    paths = write_solution(tmp_path, sol)
     assert sorted(p.name for p in paths) == sorted([*RESULT_FILES, "summary.json"])
     p = sol.problem
     summary = _check_results(tmp_path, p.muscles.names, p.coordinates, p.t0, p.t1)
@@ -522,7 +518,8 @@ def test_cli_run_example(ex, tmp_path, capsys):
     assert summary["formulation"] == 3 and summary["guess"] == "arbitrary"
     assert summary["converged"] is True
     assert summary["max_abs_reserve"] < MAX_RESERVE
-    assert summary["source"]["loads"].endswith(ex.loads)
+    assert summary["problem"]["loads"].endswith(ex.loads)
+    assert summary["schema"] == "mrsolve-output" and summary["version"] == 1
 
 
 def test_cli_solve_with_id_file(ex, tmp_path):
@@ -532,8 +529,8 @@ def test_cli_solve_with_id_file(ex, tmp_path):
     assert main([*args, "--intervals", str(CLI_INTERVALS), "--out", str(out)]) == 0
     summary = _check_results(out, RIGHT_LEG, ex.coordinates, ex.t0, ex.t1)
     assert summary["converged"] is True
-    assert summary["source"]["id"] == str(id_file.resolve())
-    assert summary["source"]["loads"] == ""
+    assert summary["problem"]["id_file"] == str(id_file.resolve())
+    assert summary["problem"]["loads"] is None
 
 
 def test_cli_static(ex, tmp_path):

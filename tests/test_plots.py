@@ -8,8 +8,8 @@ from __future__ import annotations
 import sys
 
 import pytest
-from mrsolve.ocp.cli import main
 from mrsolve.ocp.examples import example
+from mrsolve.viz.cli import main
 from mrsolve.viz.plots import FIGURES
 from shared_data import needs_data
 from viz_data import small_solve

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mrsolve.kinematics import storage
 from mrsolve.kinematics.storage import Table, format_sto, read_table, write_sto
+from mrsolve.models import files
 from mrsolve.models.exceptions import DataFileError
 from shared_data import DATA, needs_data  # noqa: E402
 
@@ -195,7 +195,7 @@ def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
 
     # A failure after part of the new content is on disk (at fsync) leaves
     # the old file whole and no temporary file behind.
-    monkeypatch.setattr(storage.os, "fsync", fail)
+    monkeypatch.setattr(files.os, "fsync", fail)
     with pytest.raises(DataFileError, match="could not be written"):
         write_sto(target, ([0.0, 1.0, 2.0], ["a"], [[5.0], [6.0], [7.0]]))
     assert target.read_bytes() == before
@@ -206,7 +206,7 @@ def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
     def interrupt(src: str, dst: str) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(storage.os, "replace", interrupt)
+    monkeypatch.setattr(files.os, "replace", interrupt)
     with pytest.raises(KeyboardInterrupt):
         write_sto(target, ([0.0, 1.0, 2.0], ["a"], [[5.0], [6.0], [7.0]]))
     assert target.read_bytes() == before

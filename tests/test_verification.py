@@ -31,8 +31,8 @@ import json
 import numpy as np
 import pytest
 from mrsolve.muscles import MuscleParameters
-from mrsolve.ocp.cli import main
 from mrsolve.ocp.costate import costate, initial_costate, lagrangian_initial_state_gradient
+from mrsolve.ocp.output import add_files
 from mrsolve.ocp.problem import Bounds, MuscleRedundancyProblem, ProblemData
 from mrsolve.ocp.solver import SolverOptions, solve
 from mrsolve.ocp.static_optimization import static_optimization
@@ -43,6 +43,7 @@ from mrsolve.ocp.verification import (
     tail_problem,
     verify,
 )
+from mrsolve.viz.cli import main
 
 INTERVALS = 20
 QUIET = SolverOptions(verbose=False)
@@ -90,7 +91,7 @@ def solved(problem):
         if (transcription, number) not in cache:
             sol = solve(
                 problem,
-                formulation_number=number,
+                formulation=number,
                 transcription=transcription,
                 intervals=INTERVALS,
                 options=QUIET,
@@ -122,12 +123,12 @@ def test_initial_costate_is_the_sensitivity_to_the_fixed_initial_state(
     problem, solved, transcription
 ):
     free = solved(transcription)
-    nx = free.transcribed.x_shape[0]
+    nx = free.layout.nx
     x0 = free.states()[:, 0].copy()
     x0[0] -= 0.05  # a flexor activation away from the free optimum's
     fixed = solve(
         problem,
-        formulation_number=3,
+        formulation=3,
         transcription=transcription,
         intervals=INTERVALS,
         guess=free.w,
@@ -236,7 +237,7 @@ def test_verify_report(problem, solved, tmp_path):
     sol = solved("lgr")
     report = verify(problem, checks=("mesh",), solutions={3: sol})
     assert report.passed and [c.name for c in report.checks] == ["mesh"]
-    paths = report.write(tmp_path)
+    paths = add_files(tmp_path, report.files())
     data = json.loads(paths[0].read_text())
     assert data["passed"] is True and data["checks"][0]["name"] == "mesh"
     assert "PASS" in paths[1].read_text()

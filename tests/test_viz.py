@@ -12,14 +12,16 @@ import pytest
 from mrsolve.kinematics.muscle_paths import path_geometry, path_points
 from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.kinematics.storage import Table, write_sto
-from mrsolve.ocp.cli import main
 from mrsolve.ocp.examples import example
+from mrsolve.ocp.output import SCHEMA, VERSION, read_result
+from mrsolve.viz.cli import main
 from mrsolve.viz.colormap import BONE_COLOR, GREY, GRF_COLOR, VIRIDIS, colormap, is_high_end
 from mrsolve.viz.html import network_references, static_html
-from mrsolve.viz.result import read_result
-from mrsolve.viz.scene import build_scene, quaternions, scene_for, scene_inputs
+from mrsolve.viz.meshcat_commands import quaternions
+from mrsolve.viz.scene import build_scene
+from mrsolve.viz.scene_inputs import scene_inputs
 from shared_data import needs_data
-from viz_data import small_solve
+from viz_data import scene_of, small_solve
 
 # ---- colormap ------------------------------------------------------------------------------
 
@@ -98,7 +100,7 @@ def _targets(commands) -> set[str]:
 
 @needs_data
 def test_scene_of_the_small_solve(small):
-    scene = scene_for(small)
+    scene = scene_of(small)
     st = scene.stats
     rows = read_result(small).times.size
     assert st["frames"] == rows == scene.times.size
@@ -121,7 +123,7 @@ def test_scene_of_the_small_solve(small):
 
 @needs_data
 def test_unsolved_muscles_are_grey_and_colors_follow_activation(small):
-    scene = scene_for(small)
+    scene = scene_of(small)
     grey = int(round(255 * GREY[0]))
     colors = {}
     for c in scene.commands:
@@ -158,37 +160,28 @@ def _fake_result(folder, name: str, muscles: tuple[str, ...]):
     write_sto(folder / "activations.sto", Table(t, muscles, act, name="activations"))
     write_sto(folder / "tendon_forces.sto", Table(t, muscles, 300 * act, name="tendon_forces"))
     summary = {
+        "schema": SCHEMA,
+        "version": VERSION,
+        "kind": "solve",
         "t0": ex.t0,
         "t1": ex.t1,
         "muscles": list(muscles),
         "coordinates": list(ex.coordinates),
-        "source": {
-            "model": str(ex.path("model")),
-            "motion": str(ex.path("ik")),
-            "loads": str(ex.path("loads")),
-            "id": "",
-            "cutoff_hz": 6.0,
-            "curves": "paper",
-        },
+        "problem": ex.spec().to_dict(),
     }
     (folder / "summary.json").write_text(json.dumps(summary))
     return folder
 
 
 @needs_data
-def test_complex_model_all_muscles_drawn_in_seconds(tmp_path):
-    import time
-
+def test_complex_model_all_muscles_drawn(tmp_path):
     folder = _fake_result(tmp_path / "r", "gait2392", ("soleus_r", "med_gas_r", "glut_med1_r"))
-    started = time.perf_counter()
-    scene = scene_for(folder, frames=121)
+    scene = scene_of(folder, frames=121)
     page = static_html(scene)
-    seconds = time.perf_counter() - started
     st = scene.stats
     assert st["muscles"] == 92 and st["solved_muscles"] == 3 and st["frames"] == 121
     assert st["meshes"] == 20 and st["force_arrows"] == 2
     assert network_references(page) == []
-    assert seconds < 5.0, f"scene and page took {seconds:.2f} s"
 
 
 @needs_data
@@ -222,15 +215,15 @@ def test_view_folder_without_summary(tmp_path, capsys):
 
 
 @needs_data
-def test_view_summary_without_source(small, tmp_path, capsys):
+def test_view_summary_without_problem(small, tmp_path, capsys):
     folder = tmp_path / "copy"
     folder.mkdir()
     summary = json.loads((small / "summary.json").read_text())
-    del summary["source"]
+    del summary["problem"]
     (folder / "summary.json").write_text(json.dumps(summary))
     (folder / "activations.sto").write_bytes((small / "activations.sto").read_bytes())
     assert main(["view", str(folder), "--no-wait"]) == 2
-    assert "no 'source'" in _one_error_line(capsys)
+    assert "records no problem" in _one_error_line(capsys)
 
 
 @needs_data

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mrsolve.kinematics.storage import read_table
-from mrsolve.ocp.cli import main
+from mrsolve.viz.cli import main
 from mrsolve.viz.colormap import is_high_end
 from mrsolve.viz.html import network_references, static_html
 from mrsolve.viz.scene import Scene
@@ -196,9 +196,9 @@ def test_page_makes_no_requests(shots, tmp_path):
 
 
 def _scene_commands(exported) -> list[dict]:
-    from mrsolve.viz.scene import scene_for
+    from viz_data import scene_of
 
-    return scene_for(exported["folder"]).commands
+    return scene_of(exported["folder"]).commands
 
 
 def _empty_scene(commands: list[dict]) -> Scene:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mrsolve.ocp.cli import main
+from mrsolve.viz.cli import main
 
 _CACHE: dict[str, Path] = {}
 
@@ -21,3 +21,12 @@ def small_solve(tmp_path_factory, formulation: int = 3) -> Path:
         assert main(args) == 0
         _CACHE[key] = out
     return _CACHE[key]
+
+
+def scene_of(folder, *, frames: int | None = None, **options):
+    """The scene of a solve's output folder, as ``mrsolve view`` builds it."""
+    from mrsolve.ocp.output import read_result
+    from mrsolve.viz.scene import build_scene
+    from mrsolve.viz.scene_inputs import scene_inputs
+
+    return build_scene(scene_inputs(read_result(folder), frames), **options)

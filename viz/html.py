@@ -21,13 +21,12 @@ import base64
 import html
 import importlib.util
 import json
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import umsgpack
 from mrsolve.models.exceptions import MrsolveError
+from mrsolve.models.files import write_atomic
 
 from .colormap import GREY, GRF_COLOR, css_gradient, hex_color
 from .scene import NEWTONS_PER_METRE, RADIUS_SOLVED, Scene
@@ -164,15 +163,7 @@ def write_html(scene: Scene, path: str | Path, *, overlay: bool = True) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     text = static_html(scene, overlay=overlay)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return write_atomic(out, text)
 
 
 # Any URL with a network scheme; XML namespace names are identifiers that

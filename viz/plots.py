@@ -17,15 +17,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from mrsolve.kinematics.storage import Table
 from mrsolve.models.exceptions import MrsolveError
+from mrsolve.models.files import ensure_folder, write_atomic
 
-from .result import Result, read_result
-
-__all__ = ["Curve", "static_result", "plot_results", "FIGURES", "require_matplotlib"]
+__all__ = ["Curve", "plot_results", "FIGURES", "require_matplotlib"]
 
 #: Figure names, in the order they are made.
 FIGURES = ("excitations", "activations", "tendon_forces", "reserves")
@@ -58,46 +58,13 @@ class Curve:
         window: (t0, t1) [s] mapped to 0 and 100 % of the cycle.
     """
 
-    result: Result
+    result: object
     label: str
     window: tuple[float, float]
 
     def percent(self, times: np.ndarray) -> np.ndarray:
         t0, t1 = self.window
         return 100.0 * (times - t0) / (t1 - t0 if t1 > t0 else 1.0)
-
-
-def static_result(dynamic: Result) -> Result:
-    """Static optimization of `dynamic`'s problem at its times (the same
-    model, motion, loads, coordinates, muscles, cutoff, curves and activation
-    bounds), as a :class:`Result`."""
-    from mrsolve.kinematics.pipeline import load_motion
-    from mrsolve.ocp.problem import Bounds, build_problem
-    from mrsolve.ocp.static_optimization import static_optimization
-
-    src = dynamic.source()
-    s = dynamic.summary
-    motion = load_motion(src["model"], src["motion"])
-    t0, t1 = dynamic.window
-    bounds = Bounds(activation=tuple(s.get("activation_bounds", (0.01, 1.0))))
-    problem = build_problem(
-        motion,
-        tuple(s["coordinates"]),
-        t0,
-        t1,
-        loads=src.get("loads") or None,
-        id_file=src.get("id") or None,
-        muscles=tuple(s["muscles"]),
-        cutoff_hz=src.get("cutoff_hz"),
-        curves=src.get("curves", "paper"),
-        bounds=bounds,
-    )
-    times = dynamic.times
-    times = times[(times >= problem.solve_t0) & (times <= problem.solve_t1)]
-    so = static_optimization(problem, times)
-    summary = {"method": "static optimization", "converged": so.converged, "t0": t0, "t1": t1}
-    tables = {name.removesuffix(".sto"): t for name, t in so.tables().items()}
-    return Result(dynamic.folder / "(static optimization)", summary, tables)
 
 
 def _grid(n: int) -> tuple[int, int]:
@@ -191,21 +158,21 @@ def _style(k: int, label: str) -> dict:
 
 
 def plot_results(
-    folders: list[str | Path],
+    results: list,
     out_dir: str | Path,
     *,
-    static: str | Path | None | bool = None,
+    static=None,
     formats: tuple[str, ...] = ("png", "pdf"),
     dpi: int = 110,
 ) -> list[Path]:
-    """Draw the figures of the solutions in `folders` into `out_dir`.
+    """Draw the figures of `results` into `out_dir`.
 
     Args:
-        folders: Output folders of solves (the first is the reference: its
-            window and muscles order the panels).
+        results: Solve results (:class:`mrsolve.ocp.output.Result`; the first
+            is the reference: its window and muscles order the panels).
         out_dir: Folder for the files (created).
-        static: A static optimization output folder; None: compute static
-            optimization for the first solution; False: no static curves.
+        static: A static optimization result to draw against the
+            activations, or None.
         formats: File types (``png``, ``pdf``, ``svg``).
         dpi: Resolution of raster files.
 
@@ -214,7 +181,6 @@ def plot_results(
         that has data.
     """
     Figure, FigureCanvasAgg = require_matplotlib()
-    results = [read_result(f) for f in folders]
     if not results:
         raise MrsolveError("give at least one solve output folder")
     ref = results[0]
@@ -226,15 +192,12 @@ def plot_results(
         Curve(r, lab, r.window if "t0" in r.summary else window)
         for r, lab in zip(results, names, strict=True)
     ]
-    dynamic = [c for c in curves if not c.result.is_static]
-    so: Curve | None = None
-    if static is not False:
-        if static is None or static is True:
-            if dynamic:
-                so = Curve(static_result(dynamic[0].result), "static optimization", window)
-        else:
-            r = read_result(static)
-            so = Curve(r, f"static optimization ({r.folder.name})", window)
+    so = None
+    if static is not None:
+        label = "static optimization"
+        if Path(static.folder).is_dir():
+            label += f" ({static.folder.name})"
+        so = Curve(static, label, window)
     muscles: list[str] = []
     for c in curves:
         muscles += [m for m in c.result.muscles if m not in muscles]
@@ -283,8 +246,7 @@ def plot_results(
             "reserve torque [N m]",
             None,
         )
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_folder(out_dir)
     written = []
     for name in FIGURES:
         fig = figures.get(name)
@@ -292,7 +254,7 @@ def plot_results(
             continue
         FigureCanvasAgg(fig)
         for fmt in formats:
-            path = out / f"{name}.{fmt}"
-            fig.savefig(path, dpi=dpi)
-            written.append(path)
+            written.append(
+                write_atomic(out / f"{name}.{fmt}", partial(fig.savefig, dpi=dpi, format=fmt))
+            )
     return written

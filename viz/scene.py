@@ -33,39 +33,40 @@ along with the pelvis (a straight line from its first to its last position)
 so the subject stays in front of the camera, which looks from the subject's
 right side.
 
-Commands are built as Meshcat's lowered dictionaries with keyframe arrays
-packed as Float32Array msgpack extensions (as Meshcat packs mesh vertices),
-so the same list feeds a live viewer (:func:`mrsolve.viz.live.show`) and a
-self-contained HTML file (:func:`mrsolve.viz.html.static_html`).
+The inputs come from :mod:`mrsolve.viz.scene_inputs`, the commands are
+:mod:`mrsolve.viz.meshcat_commands`' (the same list feeds a live viewer,
+:func:`mrsolve.viz.live.show`, and a self-contained HTML file,
+:func:`mrsolve.viz.html.static_html`).
 """
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import umsgpack
-from mrsolve.kinematics.external_loads import read_external_loads
-from mrsolve.kinematics.inverse_dynamics import AppliedLoad, applied_loads
-from mrsolve.kinematics.muscle_paths import body_kinematics, path_points
-from mrsolve.kinematics.pipeline import Motion, coordinate_splines, load_motion
-from mrsolve.models.convert import cached_conversion
-from mrsolve.models.exceptions import DataFileError
 
 from .colormap import BONE_COLOR, GREY, GRF_COLOR, colormap
-from .result import Result, read_result
+from .meshcat_commands import (
+    ARROW_HEAD,
+    UNIT_CYLINDER,
+    UNIT_SPHERE,
+    Commands,
+    continuous,
+    lambert,
+    packed_bytes,
+    packed_floats,
+    phong,
+    quaternions,
+    rgb_int,
+    safe_name,
+    y_to,
+)
+from .scene_inputs import SceneInputs
 
-__all__ = [
-    "NEWTONS_PER_METRE",
-    "SceneInputs",
-    "Scene",
-    "scene_inputs",
-    "build_scene",
-    "scene_for",
-]
+__all__ = ["NEWTONS_PER_METRE", "RADIUS_SOLVED", "Scene", "build_scene"]
 
 #: Arrow length scale of the ground reaction forces [N per m].
 NEWTONS_PER_METRE = 1000.0
@@ -83,44 +84,9 @@ EMISSIVE = 0.45
 #: Scale of hidden objects (a zero scale makes singular matrices).
 _HIDDEN = 1e-5
 
-_FLOAT32 = 0x17
-_UINT8 = 0x12
 # OpenSim ground (y up) -> Meshcat world (z up): a +90 degree turn about x.
-_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+UP_AXES = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 _ROOT = "/meshcat/mrsolve"
-_ANIMATION = "/meshcat/mrsolve_animation"
-
-
-@dataclass(frozen=True, eq=False)
-class SceneInputs:
-    """Everything the scene shows, at the frame times.
-
-    Attributes:
-        result: The solve's output.
-        motion: Model and motion.
-        mesh_dir: Folder of the converted STL meshes.
-        times: (n,) frame times [s].
-        q: (n, n_coord) coordinates [rad or m].
-        rotations, origins: Body poses in ground, (n, B, 3, 3) and (n, B, 3).
-        points: Per frame, per model muscle, its (P_i, 3) path points [m].
-        activation: (n, M_model) activations, NaN for muscles not solved.
-        normalized_force: (n, M_model) F_T / F_M0, NaN where unknown.
-        loads: Ground reaction forces at the frame times.
-        seconds: Time spent per step [s].
-    """
-
-    result: Result
-    motion: Motion
-    mesh_dir: Path
-    times: np.ndarray
-    q: np.ndarray
-    rotations: np.ndarray
-    origins: np.ndarray
-    points: list[list[np.ndarray]]
-    activation: np.ndarray
-    normalized_force: np.ndarray
-    loads: tuple[AppliedLoad, ...]
-    seconds: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,291 +119,20 @@ class Scene:
         return [umsgpack.packb(c) for c in self.commands]
 
 
-# ---- inputs ------------------------------------------------------------------
-
-
-def _resample(table, times: np.ndarray) -> np.ndarray:
-    if table.times.size == times.size and np.allclose(table.times, times, atol=1e-9):
-        return table.data
-    return np.column_stack([np.interp(times, table.times, c) for c in table.data.T])
-
-
-def scene_inputs(result: Result, frames: int | None = None) -> SceneInputs:
-    """Load the model and motion of `result` and compute the poses, muscle
-    paths and loads at its times (or at `frames` evenly spaced times over
-    them)."""
-    seconds: dict[str, float] = {}
-    started = time.perf_counter()
-    src = result.source()
-    for key in ("model", "motion"):
-        if not Path(src[key]).is_file():
-            raise DataFileError(
-                src[key], f"not found (the {key} named by {result.folder / 'summary.json'})"
-            )
-    motion = load_motion(src["model"], src["motion"])
-    conv = cached_conversion(src["model"])
-    seconds["load"] = time.perf_counter() - started
-    t = time.perf_counter()
-    times = result.times
-    if frames is not None:
-        if frames < 2:
-            raise DataFileError(str(result.folder), f"frames must be at least 2, not {frames}")
-        times = np.linspace(times[0], times[-1], frames)
-    motion.window(float(times[0]), float(times[-1]))
-    cutoff = src.get("cutoff_hz")
-    cutoff = None if cutoff is None or cutoff < 0 else float(cutoff)
-    _, evaluate = coordinate_splines(motion, cutoff)
-    q = evaluate(times, 0)
-    skel = motion.skeleton
-    fk = body_kinematics(skel, q, jacobians=False)
-    points = path_points(skel, q, kinematics=fk)
-    seconds["kinematics"] = time.perf_counter() - t
-    model = motion.model
-    names = model.muscle_names
-    n = times.size
-    activation = np.full((n, len(names)), np.nan)
-    force = np.full((n, len(names)), np.nan)
-    act = result.table("activations")
-    cols = [names.index(m) for m in act.labels if m in names]
-    labels = [m for m in act.labels if m in names]
-    if labels:
-        activation[:, cols] = _resample(act.select(labels), times)
-    ntf, tf = result.table("normalized_tendon_forces"), result.table("tendon_forces")
-    if ntf is not None:
-        keep = [m for m in ntf.labels if m in names]
-        if keep:
-            force[:, [names.index(m) for m in keep]] = _resample(ntf.select(keep), times)
-    elif tf is not None:
-        keep = [m for m in tf.labels if m in names]
-        if keep:
-            f0 = np.array([model.muscle(m).max_isometric_force for m in keep])
-            force[:, [names.index(m) for m in keep]] = _resample(tf.select(keep), times) / f0
-    loads: tuple[AppliedLoad, ...] = ()
-    if src.get("loads"):
-        t = time.perf_counter()
-        loads = applied_loads(skel, read_external_loads(src["loads"]), times, q)
-        seconds["loads"] = time.perf_counter() - t
-    return SceneInputs(
-        result,
-        motion,
-        conv.urdf.parent / "meshes",
-        times,
-        q,
-        fk.rotations,
-        fk.origins,
-        points,
-        activation,
-        force,
-        loads,
-        seconds,
-    )
-
-
-# ---- geometry helpers --------------------------------------------------------
-
-
-def quaternions(r: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4), three.js order (x, y, z, w), of rotation
-    matrices (..., 3, 3)."""
-    r = np.asarray(r, dtype=float)
-    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
-    # Squared magnitudes of (w, x, y, z) times 4, all non-negative; build from
-    # the largest for accuracy (Shepperd).
-    cand = np.stack(
-        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22],
-        axis=-1,
-    )
-    k = np.argmax(cand, axis=-1)
-    s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], -1)[..., 0], 1e-300)) * 2
-    q = np.empty(r.shape[:-2] + (4,))
-    d21, d02, d10 = (
-        r[..., 2, 1] - r[..., 1, 2],
-        r[..., 0, 2] - r[..., 2, 0],
-        r[..., 1, 0] - r[..., 0, 1],
-    )
-    s21, s02, s10 = (
-        r[..., 2, 1] + r[..., 1, 2],
-        r[..., 0, 2] + r[..., 2, 0],
-        r[..., 1, 0] + r[..., 0, 1],
-    )
-    w = np.select([k == 0, k == 1, k == 2], [s / 4, d21 / s, d02 / s], d10 / s)
-    x = np.select([k == 0, k == 1, k == 2], [d21 / s, s / 4, s10 / s], s02 / s)
-    y = np.select([k == 0, k == 1, k == 2], [d02 / s, s10 / s, s / 4], s21 / s)
-    z = np.select([k == 0, k == 1, k == 2], [d10 / s, s02 / s, s21 / s], s / 4)
-    q[..., 0], q[..., 1], q[..., 2], q[..., 3] = x, y, z, w
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def _continuous(q: np.ndarray) -> np.ndarray:
-    """Flip signs along axis 0 so consecutive quaternions lie on one side."""
-    q = q.copy()
-    for t in range(1, q.shape[0]):
-        flip = np.sum(q[t] * q[t - 1], axis=-1) < 0
-        q[t][flip] *= -1
-    return q
-
-
-def _y_to(direction: np.ndarray) -> np.ndarray:
-    """Quaternions (x, y, z, w) turning the y axis onto unit `direction`
-    (..., 3)."""
-    d = direction
-    q = np.stack([d[..., 2], np.zeros(d.shape[:-1]), -d[..., 0], 1.0 + d[..., 1]], axis=-1)
-    flat = q[..., 3] < 1e-9  # direction -y: half turn about x
-    q[flat] = (1.0, 0.0, 0.0, 0.0)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def _f32(a) -> umsgpack.Ext:
-    return umsgpack.Ext(_FLOAT32, np.ascontiguousarray(a, dtype="<f4").tobytes())
-
-
-def _rgb_int(rgb) -> int:
-    r, g, b = (int(round(255 * float(np.clip(c, 0, 1)))) for c in rgb)
-    return (r << 16) | (g << 8) | b
-
-
-def _colmajor(m: np.ndarray) -> list[float]:
-    return [float(v) for v in np.asarray(m, dtype=float).T.ravel()]
-
-
-def _safe(name: str) -> str:
-    return name.replace("/", "_")
-
-
-class _Commands:
-    """Collects commands and animation clips with deterministic uuids."""
-
-    def __init__(self) -> None:
-        self.commands: list[dict] = []
-        self.clips: list[dict] = []
-        self._ids = itertools.count()
-
-    def uuid(self) -> str:
-        return f"mrsolve-{next(self._ids):08d}"
-
-    def set_object(
-        self,
-        path: str,
-        kind: str,
-        geometry: dict,
-        material: dict,
-        matrix=None,
-        extra: dict | None = None,
-    ) -> None:
-        """Set the object at `path`; `extra` adds entries (``textures``,
-        ``images``) to the three.js JSON."""
-        g, m = self.uuid(), self.uuid()
-        obj = {"uuid": self.uuid(), "type": kind, "geometry": g, "material": m}
-        if matrix is not None:
-            obj["matrix"] = _colmajor(matrix)
-        self.commands.append(
-            {
-                "type": "set_object",
-                "path": path,
-                "object": {
-                    "metadata": {"version": 4.5, "type": "Object"},
-                    "geometries": [{"uuid": g, **geometry}],
-                    "materials": [{"uuid": m, **material}],
-                    "object": obj,
-                    **(extra or {}),
-                },
-            }
-        )
-
-    def set_transform(self, path: str, matrix: np.ndarray) -> None:
-        self.commands.append({"type": "set_transform", "path": path, "matrix": _colmajor(matrix)})
-
-    def set_property(self, path: str, key: str, value) -> None:
-        self.commands.append(
-            {"type": "set_property", "path": path, "property": key, "value": value}
-        )
-
-    def animate(
-        self, path: str, tau: np.ndarray, tracks: list[tuple[str, str, np.ndarray]]
-    ) -> None:
-        """One clip on `path`: tracks (three.js property, type, (n, k) values)
-        with keyframes at `tau` [s]."""
-        times = _f32(tau)
-        self.clips.append(
-            {
-                "path": path,
-                "clip": {
-                    "fps": 1.0,
-                    "name": "default",
-                    "tracks": [
-                        {"name": "." + prop, "type": kind, "times": times, "values": _f32(v)}
-                        for prop, kind, v in tracks
-                    ],
-                },
-            }
-        )
-
-    def finish(self, play: bool = True) -> list[dict]:
-        if self.clips:
-            self.commands.append(
-                {
-                    "type": "set_animation",
-                    # The viewer ignores this path; Meshcat's server keeps the
-                    # command at that node and replays its tree depth first to
-                    # each browser that connects: a node made after all the
-                    # others comes after the objects the clips move.
-                    "path": _ANIMATION,
-                    "animations": self.clips,
-                    # Loop until paused.
-                    "options": {"play": play, "repetitions": 1_000_000_000},
-                }
-            )
-        return self.commands
-
-
-def _phong(rgb, **extra) -> dict:
-    return {
-        "type": "MeshPhongMaterial",
-        "color": _rgb_int(rgb),
-        "side": 2,
-        "shininess": 15,
-        **extra,
-    }
-
-
-def _lambert(rgb, emissive: float = 0.0) -> dict:
-    e = np.asarray(rgb) * emissive
-    return {"type": "MeshLambertMaterial", "color": _rgb_int(rgb), "emissive": _rgb_int(e)}
-
-
-_UNIT_CYLINDER = {
-    "type": "CylinderGeometry",
-    "radiusTop": 1.0,
-    "radiusBottom": 1.0,
-    "height": 1.0,
-    "radialSegments": 12,
-    "heightSegments": 1,
-    "openEnded": False,
-}
-_ARROW_HEAD = {
-    "type": "CylinderGeometry",
-    "radiusTop": 0.0,
-    "radiusBottom": 1.0,
-    "height": 1.0,
-    "radialSegments": 16,
-}
-_UNIT_SPHERE = {"type": "SphereGeometry", "radius": 1.0, "widthSegments": 16, "heightSegments": 12}
-
-
 # ---- scene -------------------------------------------------------------------
 
 
-def _bones(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> None:
+def _bones(cmd: Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> None:
     model = inp.motion.model
-    quats = _continuous(quaternions(inp.rotations))  # (n, B, 4)
+    quats = continuous(quaternions(inp.rotations))  # (n, B, 4)
     for b, body in enumerate(model.bodies):
-        path = f"{_ROOT}/bodies/{_safe(body.name)}"
+        path = f"{_ROOT}/bodies/{safe_name(body.name)}"
         shapes = []
         for g in body.meshes:
             stl = inp.mesh_dir / f"{Path(g.file).stem}.stl"
             matrix = g.offset.matrix() @ np.diag([*np.asarray(g.scale, dtype=float), 1.0])
             if stl.is_file():
-                data = umsgpack.Ext(_UINT8, stl.read_bytes())
+                data = packed_bytes(stl.read_bytes())
                 geom = {"type": "_meshfile_geometry", "format": "stl", "data": data}
                 shapes.append((geom, matrix, g.color))
                 stats["meshes"] += 1
@@ -447,7 +142,7 @@ def _bones(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> No
             # Missing mesh: a small ellipsoid at the centre of mass.
             matrix = np.diag([0.035, 0.035, 0.035, 1.0])
             matrix[:3, 3] = body.mass_center
-            shapes.append((_UNIT_SPHERE, matrix, BONE_COLOR))
+            shapes.append((UNIT_SPHERE, matrix, BONE_COLOR))
             stats["fallback_shapes"] += 1
         shapes = [s for s in shapes if s is not None]
         if not shapes:
@@ -456,7 +151,7 @@ def _bones(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> No
         for k, (geom, matrix, color) in enumerate(shapes):
             # Model colors are mostly white; bones get one tint.
             rgb = BONE_COLOR if np.allclose(color, 1.0) else color
-            cmd.set_object(f"{path}/{k}", "Mesh", geom, _phong(rgb), matrix)
+            cmd.set_object(f"{path}/{k}", "Mesh", geom, phong(rgb), matrix)
         org, quat = inp.origins[:, b], quats[:, b]
         if np.ptp(org, axis=0).max() < 1e-12 and np.ptp(quat, axis=0).max() < 1e-12:
             m = np.eye(4)
@@ -469,7 +164,7 @@ def _bones(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> No
 
 
 def _muscles(
-    cmd: _Commands, inp: SceneInputs, tau: np.ndarray, thickness: bool, stats: dict
+    cmd: Commands, inp: SceneInputs, tau: np.ndarray, thickness: bool, stats: dict
 ) -> None:
     model = inp.motion.model
     n = tau.size
@@ -492,7 +187,7 @@ def _muscles(
     valid &= length > 1e-9
     direction = d / np.where(valid, length, 1.0)[..., None]
     direction[~valid] = (0.0, 1.0, 0.0)
-    quat = _continuous(_y_to(direction))
+    quat = continuous(y_to(direction))
     mid = 0.5 * (a + b)
     owner = np.repeat(np.arange(len(slots)), slots)  # muscle of each slot
     solved = ~np.isnan(inp.activation[0])
@@ -510,10 +205,8 @@ def _muscles(
         rgb0 = colors[0, m] if solved[m] else GREY
         for k in range(slots[m]):
             s = first[m] + k
-            path = f"{_ROOT}/muscles/{_safe(muscle.name)}/{k}"
-            cmd.set_object(
-                path, "Mesh", _UNIT_CYLINDER, _lambert(rgb0, EMISSIVE if solved[m] else 0)
-            )
+            path = f"{_ROOT}/muscles/{safe_name(muscle.name)}/{k}"
+            cmd.set_object(path, "Mesh", UNIT_CYLINDER, lambert(rgb0, EMISSIVE if solved[m] else 0))
             tracks = [
                 ("position", "vector3", mid[:, s]),
                 ("quaternion", "quaternion", quat[:, s]),
@@ -528,7 +221,7 @@ def _muscles(
     stats["solved_muscles"] = int(solved.sum())
 
 
-def _forces(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> None:
+def _forces(cmd: Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> None:
     shaft_r, head_r, head_len = 0.008, 0.02, 0.06
     for k, load in enumerate(inp.loads):
         f = load.force
@@ -539,14 +232,14 @@ def _forces(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> N
         length = mag / NEWTONS_PER_METRE
         u = f / np.where(show, mag, 1.0)[:, None]
         u[~show] = (0.0, 1.0, 0.0)
-        quat = _continuous(_y_to(u))
+        quat = continuous(y_to(u))
         head = np.minimum(head_len, 0.5 * length)
         shaft = length - head
         p = load.point
-        base = f"{_ROOT}/forces/{k}_{_safe(load.body)}"
-        mat = _lambert(GRF_COLOR, 0.3)
-        cmd.set_object(f"{base}/shaft", "Mesh", _UNIT_CYLINDER, mat)
-        cmd.set_object(f"{base}/head", "Mesh", _ARROW_HEAD, mat)
+        base = f"{_ROOT}/forces/{k}_{safe_name(load.body)}"
+        mat = lambert(GRF_COLOR, 0.3)
+        cmd.set_object(f"{base}/shaft", "Mesh", UNIT_CYLINDER, mat)
+        cmd.set_object(f"{base}/head", "Mesh", ARROW_HEAD, mat)
         s_scale = np.column_stack([np.full_like(mag, shaft_r), shaft, np.full_like(mag, shaft_r)])
         h_scale = np.column_stack([np.full_like(mag, head_r), head, np.full_like(mag, head_r)])
         s_scale[~show] = _HIDDEN
@@ -572,7 +265,7 @@ def _forces(cmd: _Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> N
         stats["force_arrows"] += 1
 
 
-def _floor(cmd: _Commands, x_range: tuple[float, float], z_center: float) -> None:
+def _floor(cmd: Commands, x_range: tuple[float, float], z_center: float) -> None:
     step = 0.25
     x0 = np.floor(x_range[0] / step) * step - 1.0
     x1 = np.ceil(x_range[1] / step) * step + 1.0
@@ -587,17 +280,17 @@ def _floor(cmd: _Commands, x_range: tuple[float, float], z_center: float) -> Non
                 "position": {
                     "itemSize": 3,
                     "type": "Float32Array",
-                    "array": _f32(pos),
+                    "array": packed_floats(pos),
                     "normalized": False,
                 }
             }
         },
     }
-    material = {"type": "LineBasicMaterial", "color": _rgb_int((0.62, 0.64, 0.68)), "linewidth": 1}
+    material = {"type": "LineBasicMaterial", "color": rgb_int((0.62, 0.64, 0.68)), "linewidth": 1}
     cmd.set_object(f"{_ROOT}/floor", "LineSegments", geom, material)
 
 
-def _view(cmd: _Commands, inp: SceneInputs, tau: np.ndarray) -> None:
+def _view(cmd: Commands, inp: SceneInputs, tau: np.ndarray) -> None:
     """Background, lights' helpers off, the tracking root and the camera."""
     cmd.set_property("/Grid", "visible", False)
     cmd.set_property("/Axes", "visible", False)
@@ -614,11 +307,11 @@ def _view(cmd: _Commands, inp: SceneInputs, tau: np.ndarray) -> None:
     center[:, 1] = 0.95 * pelvis[:, 1].mean()
     center[:, 2] = pelvis[:, 2].mean()
     m = np.eye(4)
-    m[:3, :3] = _UP
-    m[:3, 3] = -_UP @ center[0]
+    m[:3, :3] = UP_AXES
+    m[:3, 3] = -UP_AXES @ center[0]
     cmd.set_transform(_ROOT, m)
     if n > 1:
-        cmd.animate(_ROOT, tau, [("position", "vector3", -(center @ _UP.T))])
+        cmd.animate(_ROOT, tau, [("position", "vector3", -(center @ UP_AXES.T))])
     _floor(cmd, (float(pelvis[:, 0].min()), float(pelvis[:, 0].max())), float(center[0, 2]))
     # Camera from the subject's right (OpenSim +z), a little in front and
     # above; Meshcat places it in a y-up frame: world (x, y, z) = (a, -c, b).
@@ -635,7 +328,7 @@ def _view(cmd: _Commands, inp: SceneInputs, tau: np.ndarray) -> None:
 _CAMERA = np.array([0.30, -0.95, 0.10])
 
 
-def _legend(cmd: _Commands, stats: dict) -> None:
+def _legend(cmd: Commands, stats: dict) -> None:
     """The legend on a plane facing the camera, up and behind the subject
     (world-fixed, so it stays in view as the root follows the subject)."""
     import base64
@@ -688,7 +381,7 @@ def build_scene(
         ("bodies", "meshes", "fallback_shapes", "muscles", "solved_muscles", "segments"), 0
     )
     stats["force_arrows"] = 0
-    cmd = _Commands()
+    cmd = Commands()
     _view(cmd, inp, tau)
     _bones(cmd, inp, tau, stats)
     _muscles(cmd, inp, tau, thickness, stats)
@@ -702,15 +395,3 @@ def build_scene(
     title = f"{inp.motion.model.name}: {what}" if s else inp.motion.model.name
     seconds = {**inp.seconds, "commands": time.perf_counter() - started}
     return Scene(commands, inp.times, inp.result.window, title, stats, seconds)
-
-
-def scene_for(
-    folder: str | Path,
-    *,
-    frames: int | None = None,
-    thickness: bool = True,
-    legend: bool = False,
-) -> Scene:
-    """Read a solve's output folder and build its scene."""
-    inputs = scene_inputs(read_result(folder), frames)
-    return build_scene(inputs, thickness=thickness, legend=legend)

@@ -1,0 +1,132 @@
+"""The geometry and the joint torques of a time window of a motion: what a
+muscle redundancy problem is made of (computed before the optimization, as in
+De Groote et al. 2016).
+
+:func:`window_data` takes the motion's frames within [t0, t1], extended by a
+few frames at each end where the motion has them, low-passes and splines the
+coordinates as OpenSim's inverse dynamics does, and returns at those frames
+every muscle's l_MT and v_MT, the moment arms about the chosen coordinates,
+and the generalized forces of those coordinates, from inverse dynamics with
+the external loads or from an inverse dynamics file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from mrsolve.models.exceptions import DataFileError, OptionError
+from scipy.interpolate import CubicSpline
+
+from .external_loads import read_external_loads
+from .filtering import cutoff_frequency
+from .inverse_dynamics import applied_loads, inverse_dynamics
+from .muscle_paths import path_geometry
+from .pipeline import Motion, coordinate_splines, generalized_force_label
+from .storage import read_table
+
+__all__ = ["WindowData", "window_data"]
+
+
+@dataclass(frozen=True, eq=False)
+class WindowData:
+    """Geometry and torques at the frames of a window.
+
+    Attributes:
+        times: (n,) frame times [s].
+        muscles: The model's muscle names (M), in model order.
+        coordinates: The chosen coordinates (K).
+        length: (n, M) muscle-tendon lengths l_MT [m].
+        velocity: (n, M) lengthening velocities v_MT [m/s].
+        moment_arm: (n, M, K) moment arms about the chosen coordinates [m]
+            (or [-] about translational ones).
+        torque: (n, K) generalized forces [N m or N].
+    """
+
+    times: np.ndarray
+    muscles: tuple[str, ...]
+    coordinates: tuple[str, ...]
+    length: np.ndarray
+    velocity: np.ndarray
+    moment_arm: np.ndarray
+    torque: np.ndarray
+
+
+def window_data(
+    motion: Motion,
+    coordinates: tuple[str, ...],
+    t0: float | None,
+    t1: float | None,
+    *,
+    pad_frames: int = 5,
+    loads: str | Path | None = None,
+    id_file: str | Path | None = None,
+    cutoff_hz: float | None = 6.0,
+) -> WindowData:
+    """The data of the frames within [t0, t1] [s] plus `pad_frames` motion
+    frames at each end (fewer where the motion ends).
+
+    Args:
+        motion: From :func:`mrsolve.kinematics.pipeline.load_motion`.
+        coordinates: Coordinates whose moment arms and torques are wanted.
+        t0, t1: The window [s] (None: the motion's first or last frame).
+        pad_frames: Motion frames added at each end.
+        loads: ExternalLoads `.xml` for inverse dynamics; or
+        id_file: an inverse dynamics `.sto` (columns ``<coordinate>_moment``,
+            ``_force`` or the coordinate's name) sampled at the frames.
+        cutoff_hz: Low-pass cutoff of the coordinates [Hz]
+            (:func:`~mrsolve.kinematics.filtering.cutoff_frequency`).
+    """
+    model = motion.model
+    for c in coordinates:
+        try:
+            model.coordinate(c)
+        except KeyError as e:
+            raise DataFileError(model.source, str(e.args[0])) from None
+    if pad_frames < 0:
+        raise OptionError("pad", pad_frames, "a number of frames >= 0")
+    cutoff = cutoff_frequency(cutoff_hz)
+    times_all = motion.table.times
+    idx = motion.window(t0, t1)
+    lo = max(int(idx[0]) - pad_frames, 0)
+    hi = min(int(idx[-1]) + pad_frames, times_all.size - 1)
+    times = times_all[lo : hi + 1]
+    _, evaluate = coordinate_splines(motion, cutoff)
+    q, qd = evaluate(times, 0), evaluate(times, 1)
+    geo = path_geometry(motion.skeleton, q, qd)
+    ci = [model.coordinate_names.index(c) for c in coordinates]
+    if id_file is not None:
+        torque = _torques_from_file(motion, id_file, coordinates, times)
+    else:
+        qdd = evaluate(times, 2)
+        external = ()
+        if loads is not None:
+            external = applied_loads(motion.skeleton, read_external_loads(loads), times, q)
+        torque = inverse_dynamics(motion.skeleton, q, qd, qdd, external)[:, ci]
+    return WindowData(
+        times,
+        model.muscle_names,
+        tuple(coordinates),
+        geo.length,
+        geo.velocity,
+        geo.moment_arm[:, :, ci],
+        torque,
+    )
+
+
+def _torques_from_file(motion: Motion, path, coordinates, times) -> np.ndarray:
+    table = read_table(path)
+    cols = []
+    for c in coordinates:
+        label = generalized_force_label(motion.model, c)
+        if label not in table.labels and c not in table.labels:
+            raise DataFileError(str(path), f"no column {label!r} (or {c!r}) for coordinate {c}")
+        cols.append(table.column(label if label in table.labels else c))
+    if times[0] < table.times[0] - 1e-6 or times[-1] > table.times[-1] + 1e-6:
+        raise DataFileError(
+            str(path),
+            f"inverse dynamics cover {table.times[0]} s to {table.times[-1]} s; the problem "
+            f"needs {times[0]} s to {times[-1]} s",
+        )
+    return CubicSpline(table.times, np.column_stack(cols), axis=0)(times)

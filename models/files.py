@@ -1,0 +1,109 @@
+"""Writing files so that nobody sees half of one: every output of mrsolve
+goes through :func:`write_atomic` (one file) or :func:`replace_folder` (a
+folder of results).
+
+A file is written to a temporary file in its own folder and moved into
+place with :func:`os.replace`, which is atomic on POSIX and Windows within
+one file system: a reader (another process, a crash, Ctrl-C) finds either
+the old file or the whole new one. Files get the ordinary mode (0644 less
+the umask), not the 0600 of :func:`tempfile.mkstemp`.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+from .exceptions import DataFileError
+
+__all__ = ["write_atomic", "replace_folder", "ensure_folder"]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def ensure_folder(folder: str | os.PathLike[str]) -> Path:
+    """Create `folder` (and its parents); DataFileError if that fails or a
+    file is in the way."""
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise DataFileError(str(out), "is a file; give a folder for the output")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DataFileError(str(out), f"cannot create the folder ({e.strerror or e})") from None
+    return out
+
+
+def write_atomic(
+    path: str | os.PathLike[str], content: str | bytes | Callable[[Path], None]
+) -> Path:
+    """Write `content` to `path` atomically: text (UTF-8, ``\\n`` line ends),
+    bytes, or a callable that writes the file at the path it is given (e.g.
+    a plotting library's ``savefig``). The folder must exist."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        if callable(content):
+            os.close(fd)
+            content(Path(tmp))
+        else:
+            data = content.encode("utf-8") if isinstance(content, str) else content
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return p
+
+
+def replace_folder(
+    folder: str | os.PathLike[str],
+    files: Mapping[str, str | bytes | Callable[[Path], None]],
+    is_ours: Callable[[Path], bool],
+) -> list[Path]:
+    """Make `folder` hold exactly `files` (name -> content as for
+    :func:`write_atomic`), replacing whatever an earlier run left there.
+
+    The files are written into a new sibling folder first, which then takes
+    the old one's place (two renames), so an interrupted run leaves either
+    the old results or the new ones, never a mixture. A folder that exists,
+    is not empty and is not one of ours (`is_ours`) is refused: it may hold
+    the user's own files.
+    """
+    out = Path(folder)
+    if out.exists():
+        if not out.is_dir():
+            raise DataFileError(str(out), "is a file; give a folder for the results")
+        if any(out.iterdir()) and not is_ours(out):
+            raise DataFileError(
+                str(out),
+                "exists and does not hold mrsolve results; choose an empty or new folder",
+            )
+    parent = ensure_folder(out.resolve().parent)
+    staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.new."))
+    try:
+        os.chmod(staging, 0o777 & ~_umask())
+        for name, content in files.items():
+            write_atomic(staging / name, content)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.old."))
+            os.replace(out, old / out.name)
+            os.replace(staging, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return [out / name for name in files]

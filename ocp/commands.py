@@ -1,0 +1,334 @@
+"""The ocp layer's commands: ``mrsolve solve``, ``static``, ``run`` and
+``verify``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from mrsolve.models.commandline import UsageError, add_flags, output_folder
+
+__all__ = ["register"]
+
+FORMULATION_HELP = (
+    "1: tendon force state, explicit; 2: fiber length state, explicit; "
+    "3: tendon force state, implicit (the default: fastest and robust); "
+    "4: fiber length state, implicit"
+)
+
+
+def _spec(a: argparse.Namespace):
+    """The problem spec of the solve/static/run arguments."""
+    from .problem import Bounds
+
+    common = {
+        "muscles": tuple(m.strip() for m in (a.muscles or "").split(",") if m.strip()) or None,
+        "cutoff_hz": a.cutoff,
+        "curves": a.curves,
+        "pad_frames": a.pad,
+        "bounds": Bounds(activation=(a.min_activation, 1.0)),
+        "weight": a.weight,
+        "max_reserve": a.max_reserve,
+        "tau_a": a.tau_a,
+        "tau_d": a.tau_d,
+        "ignore_unsupported": a.ignore_unsupported,
+    }
+    if getattr(a, "example", None):
+        from .examples import example
+
+        return example(a.example).spec(**common)
+    from .problem import ProblemSpec
+
+    coords = tuple(c.strip() for c in a.coordinates.split(",") if c.strip())
+    return ProblemSpec(
+        model=a.model,
+        motion=a.ik,
+        coordinates=coords,
+        t0=a.t0,
+        t1=a.t1,
+        loads=a.loads,
+        id_file=a.id,
+        **common,
+    )
+
+
+def _describe(problem) -> None:
+    print(
+        f"problem: {problem.n_muscles} muscles, {problem.n_coordinates} coordinates "
+        f"({', '.join(problem.coordinates)}), {problem.t0} s to {problem.t1} s "
+        f"(solved {problem.solve_t0:.4f} s to {problem.solve_t1:.4f} s)"
+    )
+
+
+def _solver_options(a: argparse.Namespace, **changes):
+    from .solver import SolverOptions
+
+    return SolverOptions(
+        linear_solver=a.linear_solver,
+        tolerance=a.tolerance,
+        max_iterations=a.max_iterations,
+        **changes,
+    )
+
+
+def _solve(a: argparse.Namespace) -> int:
+    from .output import write_solution
+    from .problem import build_problem
+    from .solver import solve
+    from .transcription import make
+
+    started = time.perf_counter()
+    out = output_folder(a.out, Path("out") / (getattr(a, "example", None) or "solve"))
+    spec = _spec(a)
+    tr = make(a.transcription, a.intervals, a.degree)
+    options = _solver_options(a, verbose=not a.quiet, decompose=not a.whole)
+    problem = build_problem(spec)
+    _describe(problem)
+    sol = solve(
+        problem, formulation=a.formulation, transcription=tr, guess=a.guess, options=options
+    )
+    for p in write_solution(out, sol):
+        print(f"wrote {p}")
+    blocks = f" (blocks: {'+'.join(str(b.iterations) for b in sol.blocks)})" if sol.blocks else ""
+    print(
+        f"formulation {a.formulation}, {a.transcription} {a.intervals} intervals, guess {a.guess}: "
+        f"{sol.status} in {sol.iterations} iterations{blocks}, objective {sol.objective:.6g}, "
+        f"max |reserve| {abs(sol.reserves).max():.3g} N m, build {sol.build_seconds:.2f} s, "
+        f"solve {sol.solve_seconds:.2f} s (total {time.perf_counter() - started:.2f} s)"
+    )
+    print(f"results in {out.resolve()}")
+    a.result_folder = out
+    return 0 if sol.converged else 1
+
+
+def _static(a: argparse.Namespace) -> int:
+    from .output import write_static
+    from .problem import build_problem
+    from .static_optimization import static_optimization
+
+    started = time.perf_counter()
+    name = (getattr(a, "example", None) or "static") + "_static"
+    out = output_folder(a.out, Path("out") / name)
+    problem = build_problem(_spec(a))
+    _describe(problem)
+    times = problem.data.times
+    keep = (times >= problem.t0 - 1e-9) & (times <= problem.t1 + 1e-9)
+    so = static_optimization(problem, times[keep], verbose=not a.quiet)
+    for p in write_static(out, so, problem):
+        print(f"wrote {p}")
+    print(
+        f"static optimization: {so.status}, {so.times.size} frames in {so.solve_seconds:.2f} s "
+        f"(total {time.perf_counter() - started:.2f} s); results in {out.resolve()}"
+    )
+    a.result_folder = out
+    return 0 if so.converged else 1
+
+
+def _verify_folder(a: argparse.Namespace):
+    """(problem, settings, output folder, summary) of a solve's output folder."""
+    from .output import SUMMARY, problem_from_summary, read_result, solve_settings
+
+    given = [
+        "--" + k.replace("_", "-")
+        for k in ("formulations", "intervals", "min_activation", "transcription", "guess")
+        if getattr(a, k) is not None
+    ]
+    if given:
+        raise UsageError(
+            f"{', '.join(given)} only with --example (a folder's settings are its summary.json's)"
+        )
+    folder = Path(a.folder)
+    result = read_result(folder)
+    where = str(folder / SUMMARY)
+    problem = problem_from_summary(result.summary, where=where)
+    settings = solve_settings(result.summary, where=where)
+    settings["formulations"] = (settings.pop("formulation"),)
+    return problem, settings, output_folder(a.out, folder), result.summary
+
+
+def _verify_example(a: argparse.Namespace):
+    from .examples import example
+    from .problem import Bounds, build_problem
+
+    try:
+        numbers = tuple(int(f) for f in (a.formulations or "3,4").split(",") if f.strip())
+    except ValueError:
+        raise UsageError(f"--formulations: expected e.g. 3,4, not {a.formulations}") from None
+    if not numbers or any(n not in (1, 2, 3, 4) for n in numbers):
+        raise UsageError(f"--formulations: numbers 1 to 4, got {a.formulations!r}")
+    out = output_folder(a.out, Path("out") / f"{a.example}_verification")
+    low = 0.0 if a.min_activation is None else a.min_activation
+    problem = build_problem(example(a.example).spec(bounds=Bounds(activation=(low, 1.0))))
+    settings = {
+        "formulations": numbers,
+        "transcription": a.transcription or "lgr",
+        "intervals": a.intervals or 100,
+        "degree": 3,
+        "guess": a.guess or "arbitrary",
+    }
+    return problem, settings, out, None
+
+
+def _verify(a: argparse.Namespace) -> int:
+    from .output import add_files
+    from .solver import SolverOptions
+    from .verification import CHECKS, verify
+
+    started = time.perf_counter()
+    if (a.folder is None) == (a.example is None):
+        raise UsageError("give a solve's output folder or --example NAME, not both")
+    checks = tuple(c.strip() for c in a.checks.split(",") if c.strip())
+    for c in checks:
+        if c not in CHECKS:
+            raise UsageError(f"unknown check {c!r}; choose from {', '.join(CHECKS)}")
+    options = SolverOptions(linear_solver=a.linear_solver, verbose=False)
+    if a.folder is not None:
+        problem, settings, out, summary = _verify_folder(a)
+    else:
+        problem, settings, out, summary = _verify_example(a)
+    _describe(problem)
+
+    def progress(line: str) -> None:
+        if not (a.quiet and line.startswith("  ")):
+            print(f"[{time.perf_counter() - started:6.1f} s] {line}", flush=True)
+
+    report = verify(
+        problem,
+        checks=checks,
+        central=not a.no_central,
+        options=options,
+        progress=progress,
+        **settings,
+    )
+    if summary is not None and report.setup["solutions"]:
+        again, before = report.setup["solutions"][0]["objective"], summary.get("objective")
+        report.setup["summary_objective"] = before
+        if before is not None and abs(again - before) > 1e-6 * max(1.0, abs(before)):
+            print(
+                f"warning: the re-solve's objective {again:.8g} differs from the summary's "
+                f"{before:.8g}",
+                file=sys.stderr,
+            )
+    for p in add_files(out, report.files()):
+        print(f"wrote {p}")
+    for c in report.checks:
+        print(f"  {'pass' if c.passed else 'FAIL'}  {c.name:8s} formulation {c.formulation}")
+    print(
+        f"verification {'passed' if report.passed else 'FAILED'}: "
+        f"{sum(c.passed for c in report.checks)} of {len(report.checks)} checks in "
+        f"{time.perf_counter() - started:.1f} s"
+    )
+    return 0 if report.passed else 1
+
+
+def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
+    if example:
+        from .examples import EXAMPLES
+
+        p.add_argument("--example", required=True, help=f"one of {', '.join(EXAMPLES)}")
+    else:
+        p.add_argument("--model", required=True, help="OpenSim model (.osim)")
+        p.add_argument("--ik", required=True, help="inverse kinematics motion (.mot/.sto)")
+        p.add_argument("--loads", help="ExternalLoads (.xml) for inverse dynamics")
+        p.add_argument("--id", help="inverse dynamics (.sto) to use instead of --loads")
+        p.add_argument("--t0", type=float, help="start of the reported window [s]")
+        p.add_argument("--t1", type=float, help="end of the reported window [s]")
+        p.add_argument(
+            "--coordinates", required=True, help="comma-separated coordinates to balance"
+        )
+    p.add_argument("--muscles", help="comma-separated muscles (default: all that span them)")
+    p.add_argument(
+        "--cutoff", type=float, default=6.0, help="low-pass cutoff [Hz] (default 6; -1: none)"
+    )
+    p.add_argument(
+        "--pad",
+        type=int,
+        default=5,
+        help="motion frames the solved window adds at each end (default 5, as the paper)",
+    )
+    p.add_argument("--curves", default="paper", choices=("paper", "opensim"))
+    p.add_argument(
+        "--min-activation", type=float, default=0.01, help="lower activation bound (default 0.01)"
+    )
+    p.add_argument(
+        "--weight", type=float, default=1000.0, help="weight of squared reserves (default 1000)"
+    )
+    p.add_argument(
+        "--max-reserve", type=float, default=150.0, help="reserve torque T_max [N m] (default 150)"
+    )
+    p.add_argument("--tau-a", type=float, help="activation time constant [s] (default 0.015)")
+    p.add_argument("--tau-d", type=float, help="deactivation time constant [s] (default 0.060)")
+    p.add_argument("--out", help="output folder (default out/EXAMPLE or out/solve)")
+    p.add_argument("--quiet", action="store_true", help="do not show IPOPT's progress")
+    p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver (default mumps)")
+    p.add_argument("--tolerance", type=float, default=1e-6, help="IPOPT tolerance (default 1e-6)")
+    p.add_argument(
+        "--max-iterations", type=int, default=2000, help="IPOPT iterations (default 2000)"
+    )
+
+
+def _solver_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--formulation", type=int, default=3, choices=(1, 2, 3, 4), help=FORMULATION_HELP
+    )
+    p.add_argument("--guess", default="arbitrary", choices=("arbitrary", "hot"))
+    p.add_argument("--transcription", default="lgr", choices=("lgr", "trapezoidal"))
+    p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
+    p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
+    p.add_argument(
+        "--whole",
+        action="store_true",
+        help="one NLP for the whole problem (default: its independent blocks, e.g. the "
+        "two legs, one after the other; same optimum)",
+    )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("solve", help="solve the muscle redundancy problem")
+    _problem_args(p, example=False)
+    _solver_args(p)
+    add_flags(p)
+    p.set_defaults(run=_solve, example=None)
+
+    p = sub.add_parser("static", help="static optimization (rigid tendon)")
+    _problem_args(p, example=False)
+    add_flags(p)
+    p.set_defaults(run=_static, example=None)
+
+    p = sub.add_parser("run", help="solve an example end to end from the shared data")
+    _problem_args(p, example=True)
+    _solver_args(p)
+    add_flags(p)
+    p.set_defaults(run=_solve)
+
+    p = sub.add_parser(
+        "verify",
+        help="check a solution: costate (Table 5), static-dynamic limit, mesh accuracy",
+        description="Re-solve a solve's problem (its output folder's summary.json) or an "
+        "example and run the paper's verification checks; writes verification.json and "
+        "verification.md; exit code 0 when every check passes, 1 when one fails.",
+    )
+    p.add_argument("folder", nargs="?", help="output folder of `mrsolve solve` or `mrsolve run`")
+    p.add_argument("--example", choices=("gait10dof18musc", "gait2392"), help="verify an example")
+    p.add_argument(
+        "--checks", default="costate,limit,mesh", help="comma-separated checks (default: all)"
+    )
+    p.add_argument("--formulations", help="with --example: comma-separated (default 3,4)")
+    p.add_argument("--intervals", type=int, help="with --example: mesh intervals (default 100)")
+    p.add_argument(
+        "--min-activation", type=float, help="with --example: lower activation bound (default 0)"
+    )
+    p.add_argument("--transcription", choices=("lgr", "trapezoidal"), help="with --example")
+    p.add_argument("--guess", choices=("arbitrary", "hot"), help="with --example")
+    p.add_argument(
+        "--no-central",
+        action="store_true",
+        help="costate check: skip the diagnostic central differences (2 of its 3 re-solves)",
+    )
+    p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    p.add_argument("--out", help="output folder (default: the folder verified)")
+    p.add_argument("--quiet", action="store_true", help="show only which check is running")
+    add_flags(p)
+    p.set_defaults(run=_verify)

@@ -1,0 +1,147 @@
+"""Direct collocation of a :class:`~mrsolve.ocp.problem.MuscleRedundancyProblem`:
+the NLP of one formulation and transcription.
+
+The per-instant function of the formulation (SX) is mapped over all control
+points inside an MX graph, so the NLP has the sparse, banded structure of
+collocation. Its layout (which entry of w and g is what) is one
+:class:`~mrsolve.ocp.layout.Layout`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .formulations import Formulation, bounds, data_vector, point_function
+from .layout import Layout
+from .problem import MuscleRedundancyProblem
+from .transcription import Transcription
+
+__all__ = ["PointGraph", "Transcribed", "transcribe"]
+
+
+@dataclass(frozen=True, eq=False)
+class PointGraph:
+    """What the NLP is built from, for assembling its derivatives
+    (:mod:`mrsolve.ocp.derivatives`).
+
+    Attributes:
+        function: The formulation's per-instant (x, u, p) -> (xdot, path,
+            cost) (SX).
+        states: The NLP's state matrix X (nx, ns) (MX symbol).
+        controls: The control matrix U (nu, nc) (MX symbol).
+        data: Per-point data p (n_data, nc).
+        step: Mesh step h [s].
+    """
+
+    function: ca.Function
+    states: ca.MX
+    controls: ca.MX
+    data: np.ndarray
+    step: float
+
+
+@dataclass(frozen=True, eq=False)
+class Transcribed:
+    """The NLP of one problem, formulation and transcription.
+
+    Attributes:
+        problem, form, transcription: What it was made from.
+        layout: Positions of every variable and constraint in w and g.
+        w, f, g: The NLP's variables, objective and constraints (= 0) (MX).
+        lbx, ubx: Bounds of w.
+        state_times, control_times: Grids [s].
+        graph: The per-instant function and symbols the NLP is built from.
+        free_start: Whether the initial state is left free (see
+            :func:`transcribe`).
+    """
+
+    problem: MuscleRedundancyProblem
+    form: Formulation
+    transcription: Transcription
+    layout: Layout
+    w: ca.MX
+    f: ca.MX
+    g: ca.MX
+    lbx: np.ndarray
+    ubx: np.ndarray
+    state_times: np.ndarray
+    control_times: np.ndarray
+    graph: PointGraph
+    free_start: bool = True
+
+    @property
+    def nlp(self) -> dict:
+        """CasADi's NLP dict (x, f, g)."""
+        return {"x": self.w, "f": self.f, "g": self.g}
+
+    @property
+    def step(self) -> float:
+        """Mesh step h [s]."""
+        return self.graph.step
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (nx, ns) and controls (nu, nc) from an NLP vector."""
+        return self.layout.split(w)
+
+    def join(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.layout.join(x, u)
+
+
+def transcribe(
+    problem: MuscleRedundancyProblem,
+    form: Formulation,
+    transcription: Transcription,
+    free_start: bool = True,
+) -> Transcribed:
+    """Build the NLP. With `free_start` (the initial state left to the
+    optimizer) the initial slopes of the states whose derivative is a
+    control are held (:meth:`Transcription.initial_slopes`); with the initial
+    state imposed there is no such freedom to remove."""
+    fn = point_function(problem, form)
+    x_stack, u_stack, path_stack = form.stacks(problem)
+    t0, t1 = problem.solve_t0, problem.solve_t1
+    h = (t1 - t0) / transcription.intervals
+    ts = transcription.state_times(t0, t1)
+    tc = transcription.control_times(t0, t1)
+    ns, nc = ts.size, tc.size
+    xs = ca.MX.sym("X", x_stack.size, ns)
+    us = ca.MX.sym("U", u_stack.size, nc)
+    p = data_vector(problem, tc)
+    xdot, path, cost = fn.map(nc)(xs[:, transcription.control_state_index()], us, ca.DM(p))
+    defects = transcription.defects(xs, xdot, h)
+    held = (
+        form.control_derivative_rows(x_stack)
+        if free_start and not transcription.collocates_start
+        else np.arange(0)
+    )
+    initial = transcription.initial_slopes(xs, xdot, h, held)
+    layout = Layout(
+        x_stack,
+        u_stack,
+        path_stack,
+        state_points=ns,
+        control_points=nc,
+        defect_points=int(defects.numel()) // x_stack.size,
+        held=held,
+    )
+    g = ca.vertcat(ca.vec(defects), ca.vec(path), initial)
+    w = ca.vertcat(ca.vec(xs), ca.vec(us))
+    lbx, ubx = layout.bounds(*bounds(problem, form))
+    return Transcribed(
+        problem,
+        form,
+        transcription,
+        layout,
+        w,
+        transcription.quadrature(cost, h),
+        g,
+        lbx,
+        ubx,
+        ts,
+        tc,
+        PointGraph(fn, xs, us, p, h),
+        free_start,
+    )

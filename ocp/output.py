@@ -1,0 +1,413 @@
+"""A solve's output folder: the one module that writes it, reads it and
+rebuilds its problem.
+
+A folder holds OpenSim ``.sto`` tables and ``summary.json``, whose
+``"schema"`` and ``"version"`` say how to read it (:data:`SCHEMA`,
+:data:`VERSION`). Version 1:
+
+- ``kind``: ``solve`` (direct collocation) or ``static`` (static
+  optimization);
+- ``problem``: the :class:`~mrsolve.ocp.problem.ProblemSpec` (files, window,
+  coordinates, bounds, weights, time constants), from which the problem is
+  rebuilt (:func:`problem_from_summary`);
+- ``constants``: the constants the solved problem had (to check a rebuild);
+- the settings (``formulation``, ``transcription``, ``degree``,
+  ``intervals``, ``guess``) and the outcome (``converged``,
+  ``ipopt_status``, ``iterations``, ``objective``, ``max_abs_reserve``,
+  times, ``blocks``), plus ``muscles``, ``coordinates``, ``t0``, ``t1``,
+  ``solved_t0``, ``solved_t1``.
+
+A solve replaces the whole folder (:func:`mrsolve.models.files.replace_folder`):
+nothing of an earlier solve stays behind, an interrupted one leaves the old
+results whole, and a folder that is not an output folder is never
+overwritten. Later additions (verification reports, figures) go in with
+:func:`add_files`, each file atomically.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mrsolve.kinematics.storage import Table, read_table, sto_text
+from mrsolve.models.exceptions import DataFileError, MrsolveError
+from mrsolve.models.files import ensure_folder, replace_folder, write_atomic
+
+from .problem import MuscleRedundancyProblem, ProblemSpec, build_problem
+from .solution import Solution
+from .static_optimization import StaticSolution, static_optimization
+
+__all__ = [
+    "SCHEMA",
+    "VERSION",
+    "Result",
+    "solution_tables",
+    "solution_summary",
+    "static_tables",
+    "static_summary",
+    "write_solution",
+    "write_static",
+    "add_files",
+    "read_result",
+    "is_output_folder",
+    "problem_from_summary",
+    "solve_settings",
+    "static_result",
+]
+
+SCHEMA = "mrsolve-output"
+VERSION = 1
+SUMMARY = "summary.json"
+
+#: Tables a folder may hold, by name without ``.sto``.
+TABLES = (
+    "excitations",
+    "activations",
+    "tendon_forces",
+    "normalized_tendon_forces",
+    "fiber_lengths",
+    "reserves",
+)
+
+
+# ---- writing --------------------------------------------------------------------
+
+
+def _constants(problem: MuscleRedundancyProblem) -> dict:
+    return {
+        "weight": problem.weight,
+        "max_reserve": problem.max_reserve,
+        "tendon_force_scale": problem.tendon_force_scale,
+        "tau_a": problem.muscles.tau_a.tolist(),
+        "tau_d": problem.muscles.tau_d.tolist(),
+        "kT": problem.muscles.curves.kT,
+        "bounds": problem.bounds.to_dict(),
+    }
+
+
+def _header(kind: str, problem: MuscleRedundancyProblem) -> dict:
+    return {
+        "schema": SCHEMA,
+        "version": VERSION,
+        "kind": kind,
+        "problem": None if problem.spec is None else problem.spec.resolved().to_dict(),
+        "constants": _constants(problem),
+        "muscles": list(problem.muscles.names),
+        "coordinates": list(problem.coordinates),
+        "t0": problem.t0,
+        "t1": problem.t1,
+        "solved_t0": problem.solve_t0,
+        "solved_t1": problem.solve_t1,
+    }
+
+
+def solution_tables(sol: Solution) -> dict[str, Table]:
+    """The result tables of a solution, by file name."""
+    t = sol.times
+    mus = tuple(sol.problem.muscles.names)
+    rlab = tuple(f"{c}_reserve" for c in sol.problem.coordinates)
+    return {
+        "excitations.sto": Table(t, mus, sol.excitations, name="excitations"),
+        "activations.sto": Table(t, mus, sol.activations, name="activations"),
+        "tendon_forces.sto": Table(t, mus, sol.tendon_forces, name="tendon_forces"),
+        "normalized_tendon_forces.sto": Table(
+            t, mus, sol.normalized_tendon_forces, name="normalized_tendon_forces"
+        ),
+        "fiber_lengths.sto": Table(t, mus, sol.fiber_lengths, name="fiber_lengths"),
+        "reserves.sto": Table(t, rlab, sol.reserves, name="reserves"),
+    }
+
+
+def static_tables(so: StaticSolution) -> dict[str, Table]:
+    """The result tables of a static optimization, by file name."""
+    rlab = tuple(f"{c}_reserve" for c in so.coordinates)
+    return {
+        "activations.sto": Table(so.times, so.muscles, so.activations, name="activations"),
+        "tendon_forces.sto": Table(so.times, so.muscles, so.tendon_forces, name="tendon_forces"),
+        "reserves.sto": Table(so.times, rlab, so.reserves, name="reserves"),
+    }
+
+
+def solution_summary(sol: Solution) -> dict:
+    """``summary.json`` of a solution."""
+    t = sol.transcribed
+    tr = t.transcription
+    return {
+        **_header("solve", sol.problem),
+        "formulation": t.form.number,
+        "transcription": tr.name,
+        "degree": getattr(tr, "degree", None),
+        "intervals": tr.intervals,
+        "guess": sol.guess,
+        "converged": sol.converged,
+        "ipopt_status": sol.status,
+        "iterations": sol.iterations,
+        "objective": sol.objective,
+        "build_seconds": round(sol.build_seconds, 4),
+        "solve_seconds": round(sol.solve_seconds, 4),
+        "blocks": [
+            {
+                "muscles": len(b.muscles),
+                "coordinates": list(b.coordinates),
+                "ipopt_status": b.status,
+                "iterations": b.iterations,
+                "solve_seconds": round(b.solve_seconds, 4),
+            }
+            for b in sol.blocks
+        ],
+        "max_abs_reserve": float(np.abs(sol.reserves).max()) if sol.times.size else 0.0,
+    }
+
+
+def static_summary(so: StaticSolution, problem: MuscleRedundancyProblem) -> dict:
+    """``summary.json`` of a static optimization."""
+    return {
+        **_header("static", problem),
+        "method": "static optimization",
+        "converged": so.converged,
+        "ipopt_status": so.status,
+        "iterations": so.iterations,
+        "objective": so.objective,
+        "solve_seconds": round(so.solve_seconds, 4),
+        "max_abs_reserve": float(np.abs(so.reserves).max()) if so.times.size else 0.0,
+    }
+
+
+def _files(folder: Path, tables: Mapping[str, Table], summary: dict) -> dict[str, str]:
+    files = {name: sto_text(folder / name, table) for name, table in tables.items()}
+    files[SUMMARY] = json.dumps(summary, indent=1) + "\n"
+    return files
+
+
+def is_output_folder(folder: Path) -> bool:
+    """Whether `folder` holds an mrsolve output (its ``summary.json`` says
+    so)."""
+    try:
+        summary = json.loads((Path(folder) / SUMMARY).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and (
+        summary.get("schema") == SCHEMA or "ipopt_status" in summary
+    )
+
+
+def write_solution(folder: str | Path, sol: Solution, extra: dict | None = None) -> list[Path]:
+    """Write a solution's tables and ``summary.json`` (with `extra` entries)
+    as the whole content of `folder`."""
+    out = Path(folder)
+    files = _files(out, solution_tables(sol), {**solution_summary(sol), **(extra or {})})
+    return replace_folder(out, files, is_output_folder)
+
+
+def write_static(
+    folder: str | Path, so: StaticSolution, problem: MuscleRedundancyProblem
+) -> list[Path]:
+    """Write a static optimization's tables and ``summary.json`` as the
+    whole content of `folder`."""
+    out = Path(folder)
+    files = _files(out, static_tables(so), static_summary(so, problem))
+    return replace_folder(out, files, is_output_folder)
+
+
+def add_files(
+    folder: str | Path, files: Mapping[str, str | bytes | Callable[[Path], None]]
+) -> list[Path]:
+    """Add files (name -> content, see :func:`~mrsolve.models.files.write_atomic`)
+    to an output folder (created if missing), each atomically."""
+    out = ensure_folder(folder)
+    return [write_atomic(out / name, content) for name, content in files.items()]
+
+
+# ---- reading ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What one solve (or static optimization) wrote.
+
+    Attributes:
+        folder: The output folder.
+        summary: ``summary.json`` as a dict.
+        tables: The tables found, by name without ``.sto`` (``activations``,
+            ``excitations``, ``tendon_forces``, ...).
+    """
+
+    folder: Path
+    summary: dict
+    tables: dict[str, Table] = field(default_factory=dict)
+
+    @property
+    def times(self) -> np.ndarray:
+        """(n,) times of the activations [s]."""
+        return self.tables["activations"].times
+
+    @property
+    def muscles(self) -> tuple[str, ...]:
+        return tuple(self.tables["activations"].labels)
+
+    @property
+    def window(self) -> tuple[float, float]:
+        """(t0, t1) [s]: the reported window of the summary, else the times."""
+        t = self.times
+        return float(self.summary.get("t0", t[0])), float(self.summary.get("t1", t[-1]))
+
+    @property
+    def is_static(self) -> bool:
+        return self.summary.get("kind") == "static"
+
+    @property
+    def converged(self) -> bool:
+        return bool(self.summary.get("converged", False))
+
+    @property
+    def status(self) -> str:
+        return str(self.summary.get("ipopt_status", ""))
+
+    @property
+    def label(self) -> str:
+        """A short name for legends: the formulation and transcription, or
+        ``static optimization``, with the folder name."""
+        s = self.summary
+        if self.is_static:
+            what = "static optimization"
+        elif "formulation" in s:
+            tr, n = s.get("transcription", "?"), s.get("intervals", "?")
+            what = f"formulation {s['formulation']}, {tr} {n}"
+        else:
+            what = "solution"
+        return f"{what} ({self.folder.name})"
+
+    def spec(self) -> ProblemSpec:
+        """The problem's files and settings (DataFileError when the summary
+        has none)."""
+        return _spec(self.summary, str(self.folder / SUMMARY))
+
+    def table(self, name: str) -> Table | None:
+        return self.tables.get(name)
+
+
+def _read_summary(path: Path) -> dict:
+    if not path.is_file():
+        raise DataFileError(str(path), "not found: is this a solve's output folder?")
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise DataFileError(str(path), f"cannot read it as JSON ({e})") from None
+    if not isinstance(summary, dict):
+        raise DataFileError(str(path), "is not a JSON object")
+    if summary.get("schema") != SCHEMA:
+        raise DataFileError(
+            str(path),
+            "has no mrsolve output schema (written by an older mrsolve?); re-run the solve",
+        )
+    if summary.get("version") != VERSION:
+        raise DataFileError(
+            str(path),
+            f"schema version {summary.get('version')!r}; this mrsolve reads version {VERSION}",
+        )
+    return summary
+
+
+def read_result(folder: str | Path) -> Result:
+    """Read a solve's output folder.
+
+    Raises:
+        DataFileError: The folder, its ``summary.json`` or its
+            ``activations.sto`` is missing or unreadable, or the summary is
+            of another schema or version.
+    """
+    out = Path(folder)
+    if not out.is_dir():
+        raise DataFileError(str(out), "no such folder (give a solve's output folder)")
+    summary = _read_summary(out / SUMMARY)
+    if not (out / "activations.sto").is_file():
+        raise DataFileError(
+            str(out / "activations.sto"), "not found: is this a solve's output folder?"
+        )
+    tables = {}
+    for name in TABLES:
+        p = out / f"{name}.sto"
+        if p.is_file():
+            tables[name] = read_table(p)
+    return Result(out, summary, tables)
+
+
+def _spec(summary: dict, where: str) -> ProblemSpec:
+    d = summary.get("problem")
+    if not isinstance(d, dict):
+        raise DataFileError(
+            where, "records no problem (it was built in code); it cannot be rebuilt"
+        )
+    try:
+        return ProblemSpec.from_dict(d)
+    except MrsolveError as e:
+        raise DataFileError(where, f"its problem entry is invalid: {e}") from None
+    except TypeError as e:
+        raise DataFileError(where, f"its problem entry is invalid: {e}") from None
+
+
+def problem_from_summary(summary: dict, *, where: str = SUMMARY) -> MuscleRedundancyProblem:
+    """Rebuild the problem of a solve from its ``summary.json`` contents
+    (`where` names the file in errors); DataFileError when the rebuilt
+    problem is not the one solved (another window or other constants)."""
+    spec = _spec(summary, where)
+    for key in ("model", "motion"):
+        if not Path(getattr(spec, key)).is_file():
+            raise DataFileError(getattr(spec, key), f"not found (the {key} named by {where})")
+    problem = build_problem(spec)
+    for key, value in (("solved_t0", problem.solve_t0), ("solved_t1", problem.solve_t1)):
+        if key in summary and abs(float(summary[key]) - value) > 1e-6:
+            raise DataFileError(
+                where, f"{key} is {summary[key]} s but the rebuilt problem's is {value:.8g} s"
+            )
+    if summary.get("muscles") and list(problem.muscles.names) != list(summary["muscles"]):
+        raise DataFileError(where, "the rebuilt problem has other muscles than the solve")
+    recorded, rebuilt = summary.get("constants", {}), _constants(problem)
+    for key, value in rebuilt.items():
+        if key in recorded and not np.allclose(
+            np.asarray(_flat(recorded[key]), dtype=float), np.asarray(_flat(value), dtype=float)
+        ):
+            raise DataFileError(
+                where,
+                f"the solved problem's {key} ({recorded[key]}) is not what its files give "
+                f"({value}): it was changed in code after building",
+            )
+    return problem
+
+
+def _flat(v):
+    if isinstance(v, dict):
+        return [x for k in sorted(v) for x in np.ravel(v[k])]
+    return np.ravel(v)
+
+
+def solve_settings(summary: dict, *, where: str = SUMMARY) -> dict:
+    """The solve's settings (formulation, transcription, intervals, degree,
+    guess), as :func:`mrsolve.ocp.solver.solve` takes them."""
+    from .guess import GUESSES
+
+    try:
+        return {
+            "formulation": int(summary["formulation"]),
+            "transcription": str(summary["transcription"]),
+            "intervals": int(summary["intervals"]),
+            "degree": int(summary.get("degree") or 3),
+            "guess": summary["guess"] if summary.get("guess") in GUESSES else "arbitrary",
+        }
+    except (KeyError, TypeError, ValueError) as e:
+        raise DataFileError(where, f"no valid {e} entry") from None
+
+
+def static_result(dynamic: Result) -> Result:
+    """Static optimization of `dynamic`'s problem (rebuilt from its summary)
+    at its times, as a :class:`Result` (not written anywhere)."""
+    problem = problem_from_summary(dynamic.summary, where=str(dynamic.folder / SUMMARY))
+    times = dynamic.times
+    times = times[(times >= problem.solve_t0) & (times <= problem.solve_t1)]
+    so = static_optimization(problem, times)
+    summary = static_summary(so, problem)
+    tables = {name.removesuffix(".sto"): t for name, t in static_tables(so).items()}
+    return Result(dynamic.folder / "(static optimization)", summary, tables)
