@@ -60,7 +60,7 @@ def build(spec: dict):
     """(motion, problem) from the SPEC."""
     from mrsolve.kinematics.pipeline import load_motion
     from mrsolve.muscles import OPENSIM, PAPER, tendon_stiffness_from_strain
-    from mrsolve.ocp.problem import Bounds, build_problem
+    from mrsolve.ocp.problem import Bounds, ProblemSpec, build_problem
 
     curves = OPENSIM if spec.get("curves", "opensim") == "opensim" else PAPER
     changes = {}
@@ -74,17 +74,19 @@ def build(spec: dict):
     options = {k: spec[k] for k in ("tau_a", "tau_d", "fiber_damping") if spec.get(k) is not None}
     motion = load_motion(spec["model"], spec["ik"])
     muscles = tuple(spec["muscles"]) if spec.get("muscles") else None
-    problem = build_problem(
-        motion,
-        tuple(spec["coordinates"]),
-        float(spec["t0"]),
-        float(spec["t1"]),
+    problem_spec = ProblemSpec(
+        model=spec["model"],
+        motion=spec["ik"],
+        coordinates=tuple(spec["coordinates"]),
+        t0=float(spec["t0"]),
+        t1=float(spec["t1"]),
         loads=spec.get("loads"),
         muscles=muscles,
-        curves=curves,
         bounds=bounds,
         **options,
     )
+    problem = build_problem(problem_spec, motion)
+    problem = problem.with_(muscles=problem.muscles.with_(curves=curves))
     if spec.get("exact_window"):
         problem = exact_window(problem, float(spec["t0"]), float(spec["t1"]))
     return motion, problem
@@ -127,24 +129,21 @@ def run(spec: dict) -> dict:
         options=options,
     )
     wall2 = time.perf_counter()
-    m = problem.n_muscles
-    x = sol.states()
+    states = np.vstack(
+        [sol.layout.state(sol.w, "activation"), sol.layout.state(sol.w, "tendon_force")]
+    )
     names = problem.muscles.names
     labels = [f"{n}/activation" for n in names] + [f"{n}/normalized_tendon_force" for n in names]
-    write_sto(out / "states.sto", (sol.transcribed.state_times, labels, x[: 2 * m].T))
+    write_sto(out / "states.sto", (sol.transcribed.state_times, labels, states.T))
     params = problem.muscles
     result = {
         "success": sol.converged,
         "status": sol.status,
         "iterations": sol.iterations,
         # Solved in independent blocks: every block's iterations together.
-        "iterations_total": sum(b["iterations"] for b in sol.blocks) or sol.iterations,
+        "iterations_total": sum(b.iterations for b in sol.blocks) or sol.iterations,
         "blocks": [
-            {
-                "muscles": len(b["muscles"]),
-                "iterations": b["iterations"],
-                "status": b["ipopt_status"],
-            }
+            {"muscles": len(b.muscles), "iterations": b.iterations, "status": b.status}
             for b in sol.blocks
         ],
         "objective": sol.objective,
@@ -157,7 +156,7 @@ def run(spec: dict) -> dict:
         "n_variables": int(sol.w.size),
         "solved_t0": problem.solve_t0,
         "solved_t1": problem.solve_t1,
-        "max_abs_reserve": float(np.abs(sol.controls()[-problem.n_coordinates :]).max())
+        "max_abs_reserve": float(np.abs(sol.layout.control(sol.w, "reserve")).max())
         * problem.max_reserve,
         "coordinates": list(problem.coordinates),
         "muscles": {

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.ocp.examples import example
 from mrsolve.ocp.problem import Bounds, build_problem
 from mrsolve.ocp.solver import SolverOptions, solve
@@ -71,16 +70,7 @@ def _rms(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bool) -> list[dict]:
-    ex = example(name)
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    problem = build_problem(
-        motion,
-        ex.coordinates,
-        ex.t0,
-        ex.t1,
-        loads=ex.path("loads"),
-        bounds=Bounds(activation=(a_min, 1.0)),
-    )
+    problem = build_problem(example(name).spec(bounds=Bounds(activation=(a_min, 1.0))))
     opts = SolverOptions(verbose=verbose)
     rows = []
     sols = {}

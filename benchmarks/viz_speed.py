@@ -9,7 +9,7 @@ first, about 20 s, not timed), it times, at the solve's own times and at
 
 (a) inputs: reading the model and motion, the cached conversion, the poses
     (coordinate splines, forward kinematics), the muscle path points and
-    the ground reaction forces (:func:`mrsolve.viz.scene.scene_inputs`);
+    the ground reaction forces (:func:`mrsolve.viz.scene_inputs.scene_inputs`);
 (b) the scene's commands (:func:`mrsolve.viz.scene.build_scene`);
 (c) the HTML page (:func:`mrsolve.viz.html.static_html`: msgpack, base64,
     the viewer inlined) and writing it;
@@ -32,9 +32,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from mrsolve.ocp.output import read_result
 from mrsolve.viz.html import network_references, static_html, write_html
-from mrsolve.viz.result import read_result
-from mrsolve.viz.scene import build_scene, scene_inputs
+from mrsolve.viz.scene import build_scene
+from mrsolve.viz.scene_inputs import scene_inputs
 
 
 def _best(f, repeats: int):
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         if not a.folder:
             print("solving gait2392 (30 intervals) first ...", flush=True)
             subprocess.run(
-                [sys.executable, "-m", "mrsolve.ocp.cli", "run", "--example", "gait2392"]
+                [sys.executable, "-m", "mrsolve.viz.cli", "run", "--example", "gait2392"]
                 + ["--quiet", "--intervals", "30", "--out", str(folder)],
                 check=True,
                 stdout=subprocess.DEVNULL,

@@ -48,7 +48,7 @@ class UnsupportedElementError(ModelFileError):
     (CLI ``--ignore-unsupported``) to drop it with a warning instead."""
 
 
-class OptionError(MrsolveError):
+class OptionError(MrsolveError, ValueError):
     """An option (of a command, or of a Python call) has a value it cannot
     take.
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 
 from .activation import SMOOTHING, TAU_A, TAU_D
 from .curves import PAPER, CurveSet, curve_set
@@ -42,7 +43,9 @@ class MuscleParameters:
         l_M0: Optimal fiber length l_M^0 [m], (n,).
         l_Ts: Tendon slack length l_T^s [m], (n,).
         alpha0: Pennation angle at optimal fiber length alpha_0 [rad], (n,).
-        v_Mmax: Maximal fiber velocity v_M^max [m/s], (n,).
+        v_Mmax: Maximal fiber velocity v_M^max [m/s], (n,) (OpenSim's
+            ``max_contraction_velocity`` is in optimal fiber lengths per
+            second: v_Mmax = max_contraction_velocity * l_M0).
         tau_a: Activation time constant [s], (n,).
         tau_d: Deactivation time constant [s], (n,).
         b: Smoothness of the activation/deactivation switch [-], (n,).
@@ -91,9 +94,8 @@ class MuscleParameters:
         bad = ~ok(getattr(self, key))
         if bad.any():
             i = int(np.argmax(bad))
-            raise ValueError(
-                f"muscle {self.names[i]!r}: {key} = {getattr(self, key)[i]!r}, "
-                f"must be {requirement}"
+            raise OptionError(
+                f"muscle {self.names[i]!r}: {key}", float(getattr(self, key)[i]), requirement
             )
 
     @classmethod
@@ -207,7 +209,8 @@ class MuscleParameters:
         """Constant fiber 'height' l_M^0 sin(alpha_0) [m] of eq. 6, (n,)."""
         return self.l_M0 * np.sin(self.alpha0)
 
-    # OpenSim property names, for readers who think in them.
+    # OpenSim property names (in the same units), for readers who think in
+    # them; max_contraction_velocity has other units (see v_Mmax).
     @property
     def max_isometric_force(self) -> np.ndarray:
         """F_M0 [N]."""
@@ -227,8 +230,3 @@ class MuscleParameters:
     def pennation_angle_at_optimal(self) -> np.ndarray:
         """alpha0 [rad]."""
         return self.alpha0
-
-    @property
-    def max_contraction_velocity(self) -> np.ndarray:
-        """v_Mmax in [m/s] (not optimal fiber lengths per second as in files)."""
-        return self.v_Mmax

@@ -8,8 +8,7 @@ spans (for a whole-body model: the two legs and the trunk). The NLP of the
 whole problem is the direct sum of the blocks' NLPs, so solving the blocks
 one after the other gives the same optimum and the same multipliers, with
 smaller KKT systems and without one block's step-size limits slowing the
-others (gait2392, 92 muscles, 13 coordinates, 50 intervals: blocks of 43, 43
-and 6 muscles; figures in the commit and ``benchmarks/scaling.md``).
+others (figures in ``benchmarks/history.md`` and ``benchmarks/scaling.md``).
 
 This module finds the blocks and makes the problem of one block; the
 positions of a block's variables and constraints in the whole NLP are the

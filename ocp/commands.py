@@ -74,13 +74,14 @@ def _solver_options(a: argparse.Namespace, **changes):
 
 
 def _solve(a: argparse.Namespace) -> int:
-    from .output import write_solution
+    from .output import check_output_folder, write_solution
     from .problem import build_problem
     from .solver import solve
     from .transcription import make
 
     started = time.perf_counter()
     out = output_folder(a.out, Path("out") / (getattr(a, "example", None) or "solve"))
+    check_output_folder(out)
     spec = _spec(a)
     tr = make(a.transcription, a.intervals, a.degree)
     options = _solver_options(a, verbose=not a.quiet, decompose=not a.whole)
@@ -104,13 +105,13 @@ def _solve(a: argparse.Namespace) -> int:
 
 
 def _static(a: argparse.Namespace) -> int:
-    from .output import write_static
+    from .output import check_output_folder, write_static
     from .problem import build_problem
     from .static_optimization import static_optimization
 
     started = time.perf_counter()
     name = (getattr(a, "example", None) or "static") + "_static"
-    out = output_folder(a.out, Path("out") / name)
+    out = check_output_folder(output_folder(a.out, Path("out") / name))
     problem = build_problem(_spec(a))
     _describe(problem)
     times = problem.data.times

@@ -44,6 +44,7 @@ __all__ = [
     "SCHEMA",
     "VERSION",
     "Result",
+    "problem_record",
     "solution_tables",
     "solution_summary",
     "static_tables",
@@ -53,6 +54,7 @@ __all__ = [
     "add_files",
     "read_result",
     "is_output_folder",
+    "check_output_folder",
     "problem_from_summary",
     "solve_settings",
     "static_result",
@@ -88,11 +90,10 @@ def _constants(problem: MuscleRedundancyProblem) -> dict:
     }
 
 
-def _header(kind: str, problem: MuscleRedundancyProblem) -> dict:
+def problem_record(problem: MuscleRedundancyProblem) -> dict:
+    """What a summary (or a report) records of a problem: its spec, its
+    constants, muscles, coordinates and windows."""
     return {
-        "schema": SCHEMA,
-        "version": VERSION,
-        "kind": kind,
         "problem": None if problem.spec is None else problem.spec.resolved().to_dict(),
         "constants": _constants(problem),
         "muscles": list(problem.muscles.names),
@@ -102,6 +103,10 @@ def _header(kind: str, problem: MuscleRedundancyProblem) -> dict:
         "solved_t0": problem.solve_t0,
         "solved_t1": problem.solve_t1,
     }
+
+
+def _header(kind: str, problem: MuscleRedundancyProblem) -> dict:
+    return {"schema": SCHEMA, "version": VERSION, "kind": kind, **problem_record(problem)}
 
 
 def solution_tables(sol: Solution) -> dict[str, Table]:
@@ -192,6 +197,16 @@ def is_output_folder(folder: Path) -> bool:
     return isinstance(summary, dict) and (
         summary.get("schema") == SCHEMA or "ipopt_status" in summary
     )
+
+
+def check_output_folder(folder: str | Path) -> Path:
+    """`folder`, if a solve may write its results there (missing, empty, or
+    an earlier output folder); checked before any work (DataFileError)."""
+    out = Path(folder)
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not is_output_folder(out))):
+        what = "is a file" if not out.is_dir() else "exists and does not hold mrsolve results"
+        raise DataFileError(str(out), f"{what}; choose an empty or new folder for the results")
+    return out
 
 
 def write_solution(folder: str | Path, sol: Solution, extra: dict | None = None) -> list[Path]:

@@ -43,10 +43,9 @@ __all__ = [
 ]
 
 #: A start whose largest constraint value exceeds this gets MUMPS's
-#: row/column scaling (``SolverOptions.mumps_scaling="auto"``): the paper's
-#: guesses give 1e1-2e3 for formulations 3 and 4 on gait10dof18musc and 3
-#: (and 4 hot) on gait2392, ~6e12 for formulation 4 from the arbitrary guess on
-#: gait2392 and 1e6-1e137 in the explicit formulations' defects.
+#: row/column scaling (``SolverOptions.mumps_scaling="auto"``): far above
+#: the ordinary starts' values and far below those of starts that stretch
+#: tendons to absurd forces (the values seen are in ``benchmarks/history.md``).
 BADLY_SCALED_START = 1e6
 
 

@@ -22,8 +22,13 @@ from enum import Enum
 
 import casadi as ca
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 
 __all__ = ["TranscriptionKind", "Transcription", "LegendreGaussRadau", "Trapezoidal", "make"]
+
+
+#: Highest Radau degree offered (CasADi's collocation points go to 9).
+MAX_DEGREE = 9
 
 
 class TranscriptionKind(str, Enum):
@@ -143,18 +148,14 @@ class LegendreGaussRadau(Transcription):
 
         The initial state is at no Radau point, so nothing but the first
         interval's polynomial ties it. For a state whose derivative is a
-        control without cost (u_F, u_v) the optimum exploits that: a
-        spurious transient in the first interval (gait10dof18musc right
-        leg, 25 intervals: tendon-force slopes at t0 up to 628 /s, 315 /s
-        from s_F u_F at tau_1, objective 0.3238 instead of 0.3247), and the
-        direction is so weakly determined (an inactive muscle's initial
-        tendon force changes the cost only through a f_V) that IPOPT needs
-        Hessian regularisation and wanders along it (gait2392, 43 muscles,
-        50 intervals: 74 iterations; 32 with the initial state fixed at the
-        optimum). Holding the initial slope to the first point's
-        derivative (the control held over [t0, tau_1]) removes that
-        freedom; the constraint is linear and consistent with any smooth
-        solution as h -> 0.
+        control without cost (u_F, u_v) the optimum exploits that with a
+        spurious transient in the first interval, and the direction is so
+        weakly determined (an inactive muscle's initial tendon force changes
+        the cost only through a f_V) that IPOPT needs Hessian regularisation
+        and wanders along it (figures in ``benchmarks/history.md``). Holding
+        the initial slope to the first point's derivative (the control held
+        over [t0, tau_1]) removes that freedom; the constraint is linear and
+        consistent with any smooth solution as h -> 0.
         """
         rows = list(rows)
         if not rows:
@@ -197,11 +198,14 @@ class Trapezoidal(Transcription):
 def make(name: str, intervals: int = 100, degree: int = 3) -> Transcription:
     """A transcription by name: ``lgr`` (the default in the paper, degree 3)
     or ``trapezoidal``."""
-    kind = TranscriptionKind(name.lower())
-    if intervals < 1:
-        raise ValueError(f"intervals must be at least 1, got {intervals}")
+    try:
+        kind = TranscriptionKind(str(name).lower())
+    except ValueError:
+        raise OptionError("transcription", name, "lgr or trapezoidal") from None
+    if int(intervals) != intervals or intervals < 1:
+        raise OptionError("intervals", intervals, "an integer >= 1")
     if kind is TranscriptionKind.LGR:
-        if degree < 1:
-            raise ValueError(f"degree must be at least 1, got {degree}")
-        return LegendreGaussRadau(intervals, degree)
-    return Trapezoidal(intervals)
+        if int(degree) != degree or not 1 <= degree <= MAX_DEGREE:
+            raise OptionError("degree", degree, f"an integer from 1 to {MAX_DEGREE}")
+        return LegendreGaussRadau(int(intervals), int(degree))
+    return Trapezoidal(int(intervals))

@@ -126,8 +126,10 @@ def test_samples_reproduce_the_data_at_its_own_times() -> None:
 
 
 @needs_data
+@pytest.mark.opensim
 def test_matches_opensim_external_force() -> None:
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     osim.Logger.setLevelString("error")
     loads = read_external_loads(LOADS_XML)

@@ -203,8 +203,10 @@ def _storage_arrays(s: object) -> tuple[np.ndarray, np.ndarray]:
 
 @needs_data
 @pytest.mark.parametrize("cutoff", [6.0, -1.0])
+@pytest.mark.opensim
 def test_matches_opensim_id_preparation(cutoff: float) -> None:
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     osim.Logger.setLevelString("error")
     table = read_table(IK)
@@ -243,10 +245,12 @@ def test_matches_opensim_id_preparation(cutoff: float) -> None:
 
 
 @needs_data
+@pytest.mark.opensim
 def test_opensim_inverse_dynamics_with_these_kinematics_matches_reference() -> None:
     """End to end: OpenSim's InverseDynamicsSolver given our q, qdot, qddot
     at our frame times reproduces OpenSim's InverseDynamicsTool output."""
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     osim.Logger.setLevelString("error")
     folder = DATA / "gait10dof18musc"

@@ -443,8 +443,10 @@ def _probe(knots) -> np.ndarray:
 
 
 @needs_models
+@pytest.mark.opensim
 def test_opensim_parity_model_splines():
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     count = 0
     for path in MODELS:
         for elem in ET.parse(path).getroot().iter("SimmSpline"):
@@ -457,8 +459,10 @@ def test_opensim_parity_model_splines():
     assert count > 50
 
 
+@pytest.mark.opensim
 def test_opensim_parity_random_tabulated():
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     rng = np.random.default_rng(7)
     for n in (1, 2, 3, 4, 5, 8, 15):
         x = np.sort(rng.uniform(-3, 3, n))
@@ -475,8 +479,10 @@ def test_opensim_parity_random_tabulated():
             _assert_parity(osim, ours, theirs, _probe(x) if n > 1 else np.array([-1, x[0], 1]))
 
 
+@pytest.mark.opensim
 def test_opensim_parity_gcv_spline():
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     rng = np.random.default_rng(3)
     x = np.linspace(0.0, 2.5, 16) + rng.uniform(-0.03, 0.03, 16)
     y = np.cos(2.0 * x) + 0.1 * rng.normal(size=16)
@@ -516,9 +522,11 @@ XML_CASES = [
 @pytest.mark.parametrize(
     "xml", XML_CASES, ids=[_el(x).tag + str(i) for i, x in enumerate(XML_CASES)]
 )
+@pytest.mark.opensim
 def test_opensim_parity_xml(xml: str, tmp_path: Path):
     """OpenSim reads the same element (defaults, renamed types included)."""
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     file = tmp_path / "function.xml"
     file.write_text(
         f'<?xml version="1.0"?>\n<OpenSimDocument Version="40000">{xml}</OpenSimDocument>'
@@ -531,9 +539,11 @@ def test_opensim_parity_xml(xml: str, tmp_path: Path):
 
 
 @needs_models
+@pytest.mark.opensim
 def test_opensim_parity_in_models():
     """Joint and moving-path-point functions as OpenSim's Model holds them."""
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     xs = np.linspace(-2.5, 2.5, 21)
     for path in MODELS:
         root = ET.parse(path).getroot()

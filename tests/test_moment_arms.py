@@ -379,8 +379,10 @@ def test_coupled_joint_moment_arms_match_finite_differences():
         ("coupled_joint.osim", [[0.3, 0.2], [-1.5, -0.4], [1.7, 0.45], [0.0, 0.0]]),
     ],
 )
+@pytest.mark.opensim
 def test_small_models_match_opensim(name: str, poses: list[list[float]]):
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()
     osim.Logger.setLevelString("error")
     model, skel = _small(name)

@@ -630,7 +630,8 @@ def test_parameters_replace_and_validate() -> None:
         p.with_(F_M0=[1.0, 2.0])
     sub = p.subset(["long_tendon", 0])
     assert sub.names == ("long_tendon", "short_tendon") and list(sub.l_Ts) == [0.28, 0.06]
-    assert p.max_contraction_velocity is p.v_Mmax and p.optimal_fiber_length is p.l_M0
+    assert p.optimal_fiber_length is p.l_M0
+    assert not hasattr(p, "max_contraction_velocity")  # [l_M0/s] in files, v_Mmax is [m/s]
 
 
 def test_parameters_from_gait10dof18musc() -> None:

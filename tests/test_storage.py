@@ -75,8 +75,10 @@ def test_every_shared_storage_file_reads(path: Path) -> None:
 
 
 @needs_data
+@pytest.mark.opensim
 def test_matches_opensim_storage() -> None:
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     # (EMG_gait.mot is left out: its label 'Time' is not 'time', so OpenSim
     # reads it as a SIMM motion without a time column and reorders labels.)

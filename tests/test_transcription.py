@@ -35,6 +35,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from mrsolve.models.exceptions import OptionError
 from mrsolve.ocp.transcription import LegendreGaussRadau, Trapezoidal, make
 
 #: Time horizon of the test problems [s] (long enough for exp(-t) and sin t
@@ -167,12 +168,14 @@ def test_trapezoidal_grids():
 
 
 def test_make_rejects_bad_arguments():
-    with pytest.raises(ValueError):
+    with pytest.raises(OptionError, match="transcription"):
         make("euler", 10)
-    with pytest.raises(ValueError, match="intervals"):
+    with pytest.raises(OptionError, match="intervals"):
         make("lgr", 0)
-    with pytest.raises(ValueError, match="degree"):
+    with pytest.raises(OptionError, match="degree"):
         make("lgr", 10, 0)
+    with pytest.raises(OptionError, match="degree"):
+        make("lgr", 10, 10)
     assert make("LGR", 3).degree == 3  # case-insensitive, the paper's degree by default
 
 

@@ -55,8 +55,10 @@ def test_emg_trc_in_metres_with_odd_labels() -> None:
 
 
 @needs_data
+@pytest.mark.opensim
 def test_matches_opensim_trc_adapter() -> None:
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     path = DATA / "gait10dof18musc" / "subject01_static.trc"
     m = read_trc(path)

@@ -64,8 +64,7 @@ of results" and Table 5, run on a solution.
    counterpart therefore has rigid tendons of that length, found by
    fixed-point iteration (static forces -> lengths, five iterations to
    1e-8). The figures of the slack-length and unbounded variants are
-   reported too (on the simple model, formulation 3: 0.0233 -> 0.0012
-   matched, 0.0233 -> 0.0048 at slack length, 0.034 -> 0.025 unbounded).
+   reported too.
    The limit problem is solved from the hot start (static optimization,
    which it approaches).
 
@@ -86,6 +85,7 @@ from collections.abc import Sequence
 
 from mrsolve.models.exceptions import OptionError
 
+from ..output import problem_record
 from ..problem import MuscleRedundancyProblem
 from ..solution import Solution
 from ..solver import SolverOptions, solve
@@ -199,12 +199,7 @@ def verify(
             sol, checks, central=central, options=options, progress=progress
         )
     setup = {
-        "muscles": list(problem.muscles.names),
-        "coordinates": list(problem.coordinates),
-        "t0": problem.t0,
-        "t1": problem.t1,
-        "solved_t0": problem.solve_t0,
-        "solved_t1": problem.solve_t1,
+        **problem_record(problem),
         "activation_bounds": list(problem.bounds.activation),
         "transcription": transcription,
         "degree": degree if transcription == "lgr" else None,
@@ -212,6 +207,5 @@ def verify(
         "guess": guess,
         "checks": [c for c in CHECKS if c in checks],
         "solutions": solved,
-        "problem": None if problem.spec is None else problem.spec.resolved().to_dict(),
     }
     return Report(all_checks, setup, time.perf_counter() - started)
