@@ -1,6 +1,6 @@
 """Exact derivatives of the collocation NLP, assembled from per-point ones.
 
-The NLP of :func:`mrsolve.ocp.solver.transcribe` has a simple structure:
+The NLP of :func:`mrsolve.ocp.nlp.transcribe` has a simple structure:
 with w = [vec(X); vec(U)] and, at control point c, z_c = [x_c; u_c] (the
 states of that point and its controls), the point function gives
 q_c = [xdot_c; path_c] and cost_c, and

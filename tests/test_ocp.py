@@ -17,7 +17,7 @@ simple model (gait10dof18musc, one right gait cycle, 0.618 to 1.853 s).
   arbitrary guess is run and its outcome recorded (the paper's finding is
   that it fails);
 - static optimization: converges, balances every frame, respects the bounds;
-- result files: :meth:`Solution.write` and the ``run``, ``solve`` (with
+- result files: :func:`mrsolve.ocp.output.write_solution` and the ``run``, ``solve`` (with
   ``--id``) and ``static`` commands, and a bad coordinate on the command
   line (exit code 2, one line).
 
