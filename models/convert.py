@@ -139,6 +139,7 @@ def muscle_document(model: Model) -> dict:
                 "activation_time_constant": m.activation_time_constant,
                 "deactivation_time_constant": m.deactivation_time_constant,
                 "properties": m.properties,
+                "ignore_tendon_compliance": m.ignore_tendon_compliance,
                 "path": points,
             }
         )

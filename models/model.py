@@ -270,6 +270,8 @@ class Muscle:
         path: Path points from origin to insertion.
         properties: Other numeric properties of the file (curve parameters,
             tendon strain, ...), by OpenSim property name.
+        ignore_tendon_compliance: OpenSim's property of that name: the
+            tendon is rigid (Millard2012EquilibriumMuscle, DeGrooteFregly2016Muscle).
     """
 
     name: str
@@ -283,6 +285,7 @@ class Muscle:
     deactivation_time_constant: float | None
     path: tuple[PathPoint, ...]
     properties: dict[str, float] = field(default_factory=dict)
+    ignore_tendon_compliance: bool = False
 
 
 @dataclass(frozen=True, eq=False)

@@ -505,6 +505,9 @@ class _Reader:
                     deactivation_time_constant=props.pop("deactivation_time_constant", None),
                     path=self.path_points(f, name, coords, bodies),
                     properties=props,
+                    ignore_tendon_compliance=(
+                        _text(f, "ignore_tendon_compliance").lower() == "true"
+                    ),
                 )
             )
         return tuple(muscles)

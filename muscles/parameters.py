@@ -55,6 +55,9 @@ class MuscleParameters:
             vM~`` to the normalized fiber force (eq. 4) [-], (n,). The paper
             has none (0, the default); only the implicit formulations (3, 4)
             and the rigid-tendon forces support it.
+        rigid_tendon: Whether each muscle's tendon is rigid (OpenSim's
+            ``ignore_tendon_compliance``): no contraction dynamics, the fiber
+            length follows from l_MT, (n,) bool.
     """
 
     names: tuple[str, ...]
@@ -68,6 +71,7 @@ class MuscleParameters:
     b: np.ndarray = field(default=SMOOTHING)
     curves: CurveSet = PAPER
     fiber_damping: np.ndarray = field(default=0.0)
+    rigid_tendon: np.ndarray = field(default=False)
 
     def __post_init__(self) -> None:
         names = (self.names,) if isinstance(self.names, str) else tuple(self.names)
@@ -85,6 +89,9 @@ class MuscleParameters:
                 ) from None
             value.setflags(write=False)
             object.__setattr__(self, key, value)
+        rigid = np.broadcast_to(np.array(self.rigid_tendon, dtype=bool), (n,)).copy()
+        rigid.setflags(write=False)
+        object.__setattr__(self, "rigid_tendon", rigid)
         for key in ("F_M0", "l_M0", "l_Ts", "v_Mmax", "tau_a", "tau_d", "b"):
             self._check(key, lambda v: v > 0, "> 0")
         self._check("alpha0", lambda v: (v >= 0) & (v < math.pi / 2), "in [0, pi/2)")
@@ -112,6 +119,7 @@ class MuscleParameters:
         b: float | Sequence[float] = SMOOTHING,
         max_contraction_velocity: float | None = None,
         fiber_damping: float | Sequence[float] = 0.0,
+        rigid_tendons: Literal["model", "all", "none"] = "model",
     ) -> MuscleParameters:
         """Parameters of the muscles of `model`.
 
@@ -131,6 +139,8 @@ class MuscleParameters:
                 lengths per second [1/s] replacing the file's (the paper: 10).
             fiber_damping: Fiber damping [-] (OpenSim's DGF property; 0 in
                 the paper).
+            rigid_tendons: ``model`` (the muscles whose file says
+                ``ignore_tendon_compliance``), ``all`` or ``none``.
 
         Returns:
             Parameters with v_Mmax = max_contraction_velocity * l_M0 [m/s]
@@ -138,6 +148,8 @@ class MuscleParameters:
         """
         if time_constants not in ("paper", "model"):
             raise ValueError(f"time_constants must be 'paper' or 'model', got {time_constants!r}")
+        if rigid_tendons not in ("model", "all", "none"):
+            raise OptionError("rigid_tendons", rigid_tendons, "model, all or none")
         muscles = model.muscles if names is None else tuple(model.muscle(n) for n in names)
         from_file = time_constants == "model"
 
@@ -171,6 +183,11 @@ class MuscleParameters:
             b=b,
             curves=chosen,
             fiber_damping=fiber_damping,
+            rigid_tendon=(
+                [m.ignore_tendon_compliance for m in muscles]
+                if rigid_tendons == "model"
+                else rigid_tendons == "all"
+            ),
         )
 
     def with_(self, **changes) -> MuscleParameters:
@@ -187,7 +204,7 @@ class MuscleParameters:
     def subset(self, muscles: Sequence[str | int]) -> MuscleParameters:
         """The parameters of some muscles, by name or index, in that order."""
         index = [self.index(m) if isinstance(m, str) else int(m) for m in muscles]
-        arrays = {key: getattr(self, key)[index] for key in _ARRAYS}
+        arrays = {key: getattr(self, key)[index] for key in (*_ARRAYS, "rigid_tendon")}
         return dataclasses.replace(self, names=tuple(self.names[i] for i in index), **arrays)
 
     def index(self, name: str) -> int:

@@ -33,6 +33,7 @@ def _spec(a: argparse.Namespace):
         "max_reserve": a.max_reserve,
         "tau_a": a.tau_a,
         "tau_d": a.tau_d,
+        "rigid_tendons": a.rigid_tendons,
         "ignore_unsupported": a.ignore_unsupported,
     }
     if getattr(a, "example", None):
@@ -261,6 +262,13 @@ def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
     )
     p.add_argument("--tau-a", type=float, help="activation time constant [s] (default 0.015)")
     p.add_argument("--tau-d", type=float, help="deactivation time constant [s] (default 0.060)")
+    p.add_argument(
+        "--rigid-tendons",
+        default="model",
+        choices=("model", "all", "none"),
+        help="which muscles have a rigid tendon: those whose model says "
+        "ignore_tendon_compliance (default), all, none",
+    )
     p.add_argument("--out", help="output folder (default out/EXAMPLE or out/solve)")
     p.add_argument("--quiet", action="store_true", help="do not show IPOPT's progress")
     p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver (default mumps)")

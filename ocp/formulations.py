@@ -68,11 +68,15 @@ class Formulation:
 
     def stacks(self, problem: MuscleRedundancyProblem) -> tuple[Stack, Stack, Stack]:
         """The per-instant states x, controls u and path constraints of
-        `problem` in this formulation (:mod:`mrsolve.ocp.layout`)."""
+        `problem` in this formulation (:mod:`mrsolve.ocp.layout`). Muscles
+        with a rigid tendon have an activation and an excitation only."""
         muscles = np.arange(problem.n_muscles)
+        compliant = np.flatnonzero(~problem.muscles.rigid_tendon)
         coords = np.arange(problem.n_coordinates)
-        extra = muscles if self.implicit else ()
-        x = Stack.of(("activation", "muscle", muscles), (self.contraction_state, "muscle", muscles))
+        extra = compliant if self.implicit else ()
+        x = Stack.of(
+            ("activation", "muscle", muscles), (self.contraction_state, "muscle", compliant)
+        )
         u = Stack.of(
             ("excitation", "muscle", muscles),
             (str(self.extra_control), "muscle", extra),
@@ -84,7 +88,7 @@ class Formulation:
     def control_derivative_rows(self, x: Stack) -> np.ndarray:
         """Rows of the states `x` whose derivative is a control (the
         implicit formulations' contraction states)."""
-        if not self.implicit:
+        if not self.implicit or self.contraction_state not in x:
             return np.arange(0)
         r = x.rows(self.contraction_state)
         return np.arange(r.start, r.stop)
@@ -144,9 +148,9 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
     x = ca.SX.sym("x", xs.size)
     u = ca.SX.sym("u", us.size)
     p = ca.SX.sym("p", ps.size)
-    a, s = x[xs.rows("activation")], x[xs.rows(form.contraction_state)]
+    a = x[xs.rows("activation")]
     e = u[us.rows("excitation")]
-    extra = u[us.rows(form.extra_control)] if form.implicit else None
+    extra = u[us.rows(form.extra_control)] if form.extra_control in us else None
     reserve = u[us.rows("reserve")]
     lmt, vmt = p[ps.rows("length")], p[ps.rows("velocity")]
     arm0 = ps.rows("moment_arm").start
@@ -161,36 +165,50 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
     torque = p[ps.rows("torque")]
 
     adot = activation_derivative(params, e, a)
-    path = []
-    if form.contraction_state == "tendon_force":
-        ft = s
-        if form.implicit:
-            sdot = problem.tendon_force_scale * extra
-            path.append(
-                equilibrium.f3(
-                    params, a, ft, extra, lmt, vmt, problem.tendon_force_scale, normalized=True
-                )
-            )
-        else:
-            sdot = equilibrium.f1(params, a, ft, lmt, vmt)
-    else:
-        ft = equilibrium.tendon_force_from_fiber_length(params, s, lmt)
-        if form.implicit:
-            sdot = params.v_Mmax / params.l_M0 * extra
-            path.append(equilibrium.f4(params, a, s, extra, lmt, normalized=True))
-        else:
-            sdot = equilibrium.f2(params, a, s, lmt, vmt)
-    force = ft * params.F_M0  # [N]
+    force = ca.SX(m, 1)  # tendon forces [N]
+    rigid = np.flatnonzero(params.rigid_tendon)
+    if rigid.size:
+        # F_T = a * active + passive, both known from l_MT and v_MT.
+        r = rigid.tolist()
+        active, passive = equilibrium.rigid_tendon_forces(params.subset(r), lmt[r], vmt[r])
+        force[r] = a[r] * active + passive
+    compliant = xs.part(form.contraction_state).members if form.contraction_state in xs else ()
+    sdot, path = ca.SX(0, 1), []
+    if len(compliant):
+        c = np.asarray(compliant).tolist()
+        sdot, equilibrium_path, ft = _contraction(problem, form, c, a[c], x, xs, extra, lmt, vmt)
+        force[c] = ft * params.F_M0[c]
+        path += equilibrium_path
     balance = ca.mtimes(arms.T, force) + problem.max_reserve * reserve - torque
-    path.insert(0, balance)
     cost = ca.sumsqr(e) + problem.weight * ca.sumsqr(reserve)
     return ca.Function(
         f"formulation{form.number}",
         [x, u, p],
-        [ca.vertcat(adot, sdot), ca.vertcat(*path), cost],
+        [ca.vertcat(adot, sdot), ca.vertcat(balance, *path), cost],
         ["x", "u", "p"],
         ["xdot", "path", "cost"],
     )
+
+
+def _contraction(problem, form, c, a, x, xs, extra, lmt, vmt):
+    """The contraction dynamics of the compliant muscles `c` (indices):
+    (state derivative, [Hill equilibrium path constraint] or [], normalized
+    tendon force), at one instant."""
+    params = problem.muscles.subset(c)
+    s = x[xs.rows(form.contraction_state)]
+    lmt, vmt = lmt[c], vmt[c]
+    if form.contraction_state == "tendon_force":
+        ft = s
+        if form.implicit:
+            scale = problem.tendon_force_scale
+            residual = equilibrium.f3(params, a, ft, extra, lmt, vmt, scale, normalized=True)
+            return scale * extra, [residual], ft
+        return equilibrium.f1(params, a, ft, lmt, vmt), [], ft
+    ft = equilibrium.tendon_force_from_fiber_length(params, s, lmt)
+    if form.implicit:
+        residual = equilibrium.f4(params, a, s, extra, lmt, normalized=True)
+        return params.v_Mmax / params.l_M0 * extra, [residual], ft
+    return equilibrium.f2(params, a, s, lmt, vmt), [], ft
 
 
 def bounds(problem: MuscleRedundancyProblem, form: Formulation):

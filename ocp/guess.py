@@ -40,16 +40,20 @@ def initial_guess(t, name: str) -> np.ndarray:
         ft = (so.tendon_forces / p.muscles.F_M0).T
         lmt = p.data.sample(t.state_times).length.T
         lm = np.asarray(equilibrium.fiber_length_from_tendon_force(p.muscles, ft.T, lmt.T)).T
-        s = ft if form.contraction_state == "tendon_force" else lm
         ci = t.transcription.control_state_index()
-        x = layout.x.fill({"activation": a, form.contraction_state: s}, ns)
+        states = {"activation": a}
         controls = {"excitation": a[:, ci], "reserve": (so.reserves / p.max_reserve).T[:, ci]}
-        if form.implicit:
-            ds = np.gradient(s, t.state_times, axis=1)[:, ci]
-            if form.extra_control == "u_f":
-                controls["u_f"] = ds / p.tendon_force_scale
-            else:
-                controls["u_v"] = ds / (p.muscles.v_Mmax / p.muscles.l_M0)[:, None]
+        if form.contraction_state in layout.x:  # some muscles have a compliant tendon
+            c = layout.x.part(form.contraction_state).members
+            s = (ft if form.contraction_state == "tendon_force" else lm)[c]
+            states[form.contraction_state] = s
+            if form.implicit:
+                ds = np.gradient(s, t.state_times, axis=1)[:, ci]
+                if form.extra_control == "u_f":
+                    controls["u_f"] = ds / p.tendon_force_scale
+                else:
+                    controls["u_v"] = ds / (p.muscles.v_Mmax / p.muscles.l_M0)[c, None]
+        x = layout.x.fill(states, ns)
         u = layout.u.fill(controls, nc)
     else:
         raise OptionError("guess", name, " or ".join(GUESSES))

@@ -109,6 +109,9 @@ class ProblemSpec:
         kT: Tendon stiffness parameter [-] replacing the curves' (None: keep).
         fiber_damping: Fiber damping [-] (OpenSim's DGF property; 0 in the
             paper).
+        rigid_tendons: ``model`` (the muscles whose file says
+            ``ignore_tendon_compliance`` have a rigid tendon), ``all`` or
+            ``none``.
         ignore_unsupported: Drop model elements mrsolve does not model, with
             a warning, instead of refusing the model.
     """
@@ -132,6 +135,7 @@ class ProblemSpec:
     tau_d: float | None = None
     kT: float | None = None
     fiber_damping: float = 0.0
+    rigid_tendons: str = "model"
     ignore_unsupported: bool = False
 
     def __post_init__(self) -> None:
@@ -172,6 +176,8 @@ class ProblemSpec:
                 raise OptionError(name, v, "a number > 0 (or none for the default)")
         if not float(self.fiber_damping) >= 0:
             raise OptionError("fiber_damping", self.fiber_damping, "a number >= 0")
+        if self.rigid_tendons not in ("model", "all", "none"):
+            raise OptionError("rigid_tendons", self.rigid_tendons, "model, all or none")
 
     def with_(self, **changes) -> ProblemSpec:
         return replace(self, **changes)
@@ -345,6 +351,7 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
         tau_d=spec.tau_d,
         kT=spec.kT,
         fiber_damping=spec.fiber_damping,
+        rigid_tendons=spec.rigid_tendons,
     )
     data = ProblemData(
         window.times, window.length, window.velocity, window.moment_arm, window.torque

@@ -131,20 +131,39 @@ class Solution:
         _, _, ci = self._mesh()
         return self.layout.control(self.w, "reserve")[:, ci].T * self.problem.max_reserve
 
-    def _contraction_state(self) -> np.ndarray:
-        """(n, M) the contraction state (F~T or l~M) at the mesh points."""
+    def _muscle_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, M) normalized tendon forces F_T / F_M^0 and (n, M) normalized
+        fiber lengths l_M / l_M^0 at the mesh points: of the compliant
+        muscles from their contraction state and the Hill equilibrium, of
+        the rigid ones from l_MT, v_MT and the activation."""
         _, si, _ = self._mesh()
-        return self.layout.state(self.w, self.transcribed.form.contraction_state)[:, si].T
+        params, form = self.problem.muscles, self.transcribed.form
+        data = self._data()
+        n, m = si.size, params.n_muscles
+        force, fiber = np.zeros((n, m)), np.zeros((n, m))
+        if form.contraction_state in self.layout.x:
+            c = self.layout.x.part(form.contraction_state).members
+            s = self.layout.state(self.w, form.contraction_state)[:, si].T
+            pc, lmt = params.subset(c), data.length[:, c]
+            if form.contraction_state == "tendon_force":
+                force[:, c] = s
+                fiber[:, c] = equilibrium.fiber_length_from_tendon_force(pc, s, lmt)
+            else:
+                fiber[:, c] = s
+                force[:, c] = equilibrium.tendon_force_from_fiber_length(pc, s, lmt)
+        r = np.flatnonzero(params.rigid_tendon)
+        if r.size:
+            pr = params.subset(r)
+            lmt, vmt = data.length[:, r], data.velocity[:, r]
+            active, passive = equilibrium.rigid_tendon_forces(pr, lmt, vmt)
+            force[:, r] = (self.activations[:, r] * active + passive) / pr.F_M0
+            fiber[:, r] = equilibrium.rigid_tendon_kinematics(pr, lmt, vmt)[0]
+        return force, fiber
 
     @property
     def normalized_tendon_forces(self) -> np.ndarray:
         """(n, M) F_T / F_M^0 [-]."""
-        s = self._contraction_state()
-        if self.transcribed.form.contraction_state == "tendon_force":
-            return s
-        return np.asarray(
-            equilibrium.tendon_force_from_fiber_length(self.problem.muscles, s, self._data().length)
-        )
+        return self._muscle_states()[0]
 
     @property
     def tendon_forces(self) -> np.ndarray:
@@ -154,9 +173,4 @@ class Solution:
     @property
     def fiber_lengths(self) -> np.ndarray:
         """(n, M) fiber lengths [m]."""
-        s = self._contraction_state()
-        params = self.problem.muscles
-        if self.transcribed.form.contraction_state == "fiber_length":
-            return s * params.l_M0
-        lm = equilibrium.fiber_length_from_tendon_force(params, s, self._data().length)
-        return np.asarray(lm) * params.l_M0
+        return self._muscle_states()[1] * self.problem.muscles.l_M0
