@@ -141,8 +141,12 @@ class Coordinate:
     Attributes:
         name: Coordinate name, as in IK files.
         joint: Name of the joint that owns it.
-        motion_type: ``rotational`` [rad] or ``translational`` [m]; IK files
-            in degrees convert only rotational coordinates.
+        motion_type: ``rotational`` [rad], ``translational`` [m] or
+            ``coupled`` (OpenSim's Coupled: a CustomJoint coordinate that no
+            axis takes through a LinearFunction of slope +-1, e.g. the
+            patella's ``knee_angle_r_beta`` [rad]). OpenSim converts only
+            rotational columns of a motion file in degrees, so coupled ones
+            are in radians whatever its header says.
         default_value: [rad] or [m].
         range: (min, max) [rad] or [m].
         locked: Held at ``default_value`` whatever a motion file says.
@@ -253,6 +257,125 @@ class MovingPathPoint(PathPoint):
     coordinates: tuple[str | None, str | None, str | None] = (None, None, None)
 
 
+# The side of a wrap object a path may pass: (axis index 0/1/2 of the wrap
+# frame, sign +1/-1), or "all".
+Quadrant = Literal["all"] | tuple[int, int]
+
+
+@dataclass(frozen=True, eq=False)
+class WrapObject:
+    """A surface muscle paths wrap over, fixed in a body (OpenSim's
+    ``WrapObject``; the concrete types below add their dimensions).
+
+    Attributes:
+        name: Wrap object name, as PathWraps name it.
+        body: Body the wrap object is fixed in.
+        frame: Pose of the wrap frame in the body frame (OpenSim's
+            ``translation`` [m] and ``xyz_body_rotation`` [rad], composed with
+            the offset frame the object belongs to, if any).
+        quadrant: ``"all"``, or (axis, sign) of the wrap frame: the path is
+            kept on the side where that coordinate has that sign.
+        active: Whether paths wrap over it at all.
+    """
+
+    name: str
+    body: str
+    frame: Transform
+    quadrant: Quadrant = "all"
+    active: bool = True
+
+    @property
+    def wrap_axis(self) -> int:
+        """OpenSim's ``_wrapAxis``: 0, 1, 2 (0 when the quadrant is "all")."""
+        return 0 if self.quadrant == "all" else self.quadrant[0]
+
+    @property
+    def wrap_sign(self) -> int:
+        """OpenSim's ``_wrapSign``: +1 or -1, 0 when the quadrant is "all"."""
+        return 0 if self.quadrant == "all" else self.quadrant[1]
+
+
+@dataclass(frozen=True, eq=False)
+class WrapCylinder(WrapObject):
+    """A cylinder along the z axis of its frame, centred on its origin.
+
+    Attributes:
+        radius: [m].
+        length: Along z [m]; a path wraps only while a tangent point lies
+            within +-length/2.
+    """
+
+    radius: float = 1.0
+    length: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class WrapSphere(WrapObject):
+    """A sphere centred on its frame's origin; radius [m]."""
+
+    radius: float = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class WrapEllipsoid(WrapObject):
+    """An ellipsoid centred on its frame's origin; dimensions: (3,) semi-axes
+    along x, y, z [m]."""
+
+    dimensions: np.ndarray = field(default_factory=lambda: frozen_array([0.05, 0.05, 0.05]))
+
+
+@dataclass(frozen=True, eq=False)
+class WrapTorus(WrapObject):
+    """A torus about the z axis of its frame, centred on its origin.
+
+    Attributes:
+        inner_radius: Radius of the tube [m].
+        outer_radius: Radius of the tube's centre circle [m].
+    """
+
+    inner_radius: float = 0.01
+    outer_radius: float = 0.05
+
+
+@dataclass(frozen=True)
+class PathWrap:
+    """One wrap object a muscle path may wrap over (OpenSim's ``PathWrap``).
+
+    Attributes:
+        name: PathWrap name.
+        wrap_object: Name of the wrap object.
+        method: ``hybrid``, ``midpoint`` or ``axial`` (ellipsoids only).
+        range: (first, last) 1-based path point indices whose segments may
+            wrap; a value below 1 means the first (last) point.
+    """
+
+    name: str
+    wrap_object: str
+    method: Literal["hybrid", "midpoint", "axial"] = "hybrid"
+    range: tuple[int, int] = (-1, -1)
+
+
+@dataclass(frozen=True, eq=False)
+class CoordinateCoupler:
+    """A CoordinateCouplerConstraint: ``q_dependent = scale_factor *
+    function(q_independent)``.
+
+    Attributes:
+        name: Constraint name.
+        independent: Names of the independent coordinates (one: the function
+            types mrsolve reads take one argument).
+        dependent: Name of the dependent coordinate.
+        function: The coupling function [rad or m -> rad or m].
+        scale_factor: [-].
+    """
+
+    name: str
+    independent: tuple[str, ...]
+    dependent: str
+    function: Function
+    scale_factor: float = 1.0
+
+
 @dataclass(frozen=True, eq=False)
 class Muscle:
     """A Hill-type muscle-tendon actuator.
@@ -268,6 +391,7 @@ class Muscle:
         activation_time_constant: [s], None when the file has none.
         deactivation_time_constant: [s], None when the file has none.
         path: Path points from origin to insertion.
+        wraps: The path's PathWraps, in the order they are applied.
         properties: Other numeric properties of the file (curve parameters,
             tendon strain, ...), by OpenSim property name.
     """
@@ -283,6 +407,7 @@ class Muscle:
     deactivation_time_constant: float | None
     path: tuple[PathPoint, ...]
     properties: dict[str, float] = field(default_factory=dict)
+    wraps: tuple[PathWrap, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -309,6 +434,8 @@ class Model:
         muscles: Muscles in file order.
         markers: Markers in file order.
         ignored: Descriptions of unsupported elements dropped on request.
+        wrap_objects: Every wrap object of every body, in file order.
+        couplers: The enforced CoordinateCouplerConstraints, in file order.
     """
 
     name: str
@@ -321,6 +448,8 @@ class Model:
     muscles: tuple[Muscle, ...]
     markers: tuple[Marker, ...] = ()
     ignored: tuple[str, ...] = ()
+    wrap_objects: tuple[WrapObject, ...] = ()
+    couplers: tuple[CoordinateCoupler, ...] = ()
 
     def body(self, name: str) -> Body:
         for b in self.bodies:
@@ -339,6 +468,13 @@ class Model:
             if m.name == name:
                 return m
         raise KeyError(f"no muscle {name!r}; muscles: {', '.join(self.muscle_names)}")
+
+    def wrap_object(self, name: str) -> WrapObject:
+        for w in self.wrap_objects:
+            if w.name == name:
+                return w
+        names = ", ".join(w.name for w in self.wrap_objects) or "none"
+        raise KeyError(f"no wrap object {name!r}; wrap objects: {names}")
 
     @property
     def coordinate_names(self) -> tuple[str, ...]:

@@ -1,0 +1,139 @@
+"""How one straight path segment wraps over one wrap surface: the interface
+every wrap type implements.
+
+Each wrap type has a single-segment function with the signature
+``wrap_<type>(obj, p, s, method) -> SegmentWrap``, ``obj`` the wrap object
+(:class:`~mrsolve.models.model.WrapCylinder`, ...), ``p`` and ``s`` the
+segment's ends (3,) in the wrap object's frame [m], and ``method`` the
+PathWrap's ``hybrid``, ``midpoint`` or ``axial``. They transcribe OpenSim
+4.6's ``WrapObject::wrapLine`` of that type:
+
+- :func:`~mrsolve.kinematics.wrap_cylinder.wrap_cylinder`,
+- :func:`~mrsolve.kinematics.wrap_sphere.wrap_sphere`,
+- ``wrap_ellipsoid`` in ``kinematics/wrap_ellipsoid.py`` and ``wrap_torus``
+  in ``kinematics/wrap_torus.py``.
+
+:func:`wrap_segment` dispatches on the wrap object's type. The path-level
+procedure (which segment of a path wraps, several wraps in turn) is in
+:mod:`mrsolve.kinematics.path_wrapping`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from mrsolve.models.exceptions import UnsupportedElementError
+from mrsolve.models.model import WrapCylinder, WrapEllipsoid, WrapObject, WrapSphere, WrapTorus
+
+__all__ = ["SegmentWrap", "Status", "STATUS_CODES", "wrap_segment", "segment_function"]
+
+# OpenSim's WrapObject::WrapAction, in its order (noWrap, insideRadius,
+# wrapped, mandatoryWrap).
+Status = Literal["no_wrap", "wrapped", "mandatory", "inside"]
+STATUS_CODES: dict[str, int] = {"no_wrap": 0, "inside": 1, "wrapped": 2, "mandatory": 3}
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentWrap:
+    """How one straight path segment p->s wraps over one wrap surface,
+    everything in the WRAP OBJECT's frame [m].
+
+    Attributes:
+        status: OpenSim's code: ``no_wrap`` (the segment does not wrap),
+            ``inside`` (p or s lies inside the surface: no wrap),
+            ``wrapped`` (a wrap, though another segment of the path may wrap
+            with less added length) or ``mandatory`` (the segment crosses the
+            surface: this segment must wrap).
+        r1: (3,) first tangent point (the path leaves p, touches the surface
+            at r1).
+        r2: (3,) second tangent point (leaves the surface at r2 towards s).
+        length: Length on the surface from r1 to r2 [m] (OpenSim's
+            ``wrap_path_length``).
+        surface_points: (k, 3) points along the surface path r1..r2, for
+            drawing.
+        dlength_dp: (3,) d(|p - r1| + length + |r2 - s|)/dp [-].
+        dlength_ds: (3,) the same w.r.t. s [-].
+
+    Without a wrap (``no_wrap``, ``inside``) r1, r2 and the gradients are
+    NaN, length is 0 and surface_points is empty.
+    """
+
+    status: Status
+    r1: np.ndarray
+    r2: np.ndarray
+    length: float
+    surface_points: np.ndarray
+    dlength_dp: np.ndarray
+    dlength_ds: np.ndarray
+
+    @property
+    def wraps(self) -> bool:
+        return self.status in ("wrapped", "mandatory")
+
+    @staticmethod
+    def unwrapped(status: Status) -> SegmentWrap:
+        """The result for a segment that does not wrap."""
+        nan = np.full(3, np.nan)
+        return SegmentWrap(status, nan, nan, 0.0, np.zeros((0, 3)), nan, nan)
+
+
+SegmentFunction = Callable[..., SegmentWrap]
+
+# Wrap type -> (module, function); the modules are imported on first use.
+_FUNCTIONS: dict[type, tuple[str, str]] = {
+    WrapCylinder: ("mrsolve.kinematics.wrap_cylinder", "wrap_cylinder"),
+    WrapSphere: ("mrsolve.kinematics.wrap_sphere", "wrap_sphere"),
+    WrapEllipsoid: ("mrsolve.kinematics.wrap_ellipsoid", "wrap_ellipsoid"),
+    WrapTorus: ("mrsolve.kinematics.wrap_torus", "wrap_torus"),
+}
+
+
+def segment_function(obj: WrapObject, source: str = "") -> SegmentFunction:
+    """The single-segment function of `obj`'s type.
+
+    Raises:
+        UnsupportedElementError: its module is not there yet (ellipsoid and
+            torus are written separately), naming the wrap object and the
+            model file `source`.
+    """
+    module_name, name = _FUNCTIONS[type(obj)]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        if e.name != module_name:
+            raise
+        raise UnsupportedElementError(
+            source,
+            f"<{type(obj).__name__} name={obj.name!r}> on body {obj.body}",
+            f"{type(obj).__name__} wrapping is not implemented yet ({module_name} is missing)",
+        ) from None
+    return getattr(module, name)
+
+
+def wrap_segment(
+    obj: WrapObject, p, s, method: str = "hybrid", *, several_wraps: bool = False
+) -> SegmentWrap:
+    """Wrap the segment p->s (wrap frame [m]) over `obj`, whatever its type.
+
+    Args:
+        obj: The wrap object.
+        p, s: (3,) the segment's ends in the wrap frame [m].
+        method: The PathWrap's method (``hybrid``, ``midpoint``, ``axial``).
+        several_wraps: Whether the path has more than one PathWrap. OpenSim's
+            cylinder (also inside the torus) then refines its tangent points;
+            passed to the functions that take it.
+    """
+    fn = segment_function(obj)
+    p, s = np.asarray(p, dtype=float), np.asarray(s, dtype=float)
+    if _takes_several_wraps(fn):
+        return fn(obj, p, s, method, several_wraps=several_wraps)
+    return fn(obj, p, s, method)
+
+
+def _takes_several_wraps(fn: SegmentFunction) -> bool:
+    return "several_wraps" in inspect.signature(fn).parameters
