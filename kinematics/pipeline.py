@@ -131,9 +131,11 @@ def geometry_tables(
 
 
 def generalized_force_label(model: Model, coordinate: str) -> str:
-    """OpenSim's ID column name: ``<coordinate>_moment`` or ``_force``."""
+    """OpenSim's ID column name: ``<coordinate>_moment`` for rotational
+    coordinates, ``_force`` for all others (coupled ones included, as
+    InverseDynamicsTool labels them)."""
     c = model.coordinate(coordinate)
-    return f"{c.name}_{'force' if c.motion_type == 'translational' else 'moment'}"
+    return f"{c.name}_{'moment' if c.motion_type == 'rotational' else 'force'}"
 
 
 def inverse_dynamics_table(

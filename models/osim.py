@@ -1,10 +1,14 @@
 """Read OpenSim `.osim` documents (format 30000 and 40000) into a :class:`Model`,
 without the OpenSim library.
 
-The reader refuses up front what it cannot model: an unknown joint or
-function type, a wrap object on a muscle path, a kinematic constraint or a
-passive force element. The last three can be dropped on request
-(``ignore_unsupported=True``); a warning then names each one.
+It reads the wrap objects of every frame (WrapCylinder, WrapSphere,
+WrapEllipsoid, WrapTorus), each muscle's PathWraps and the enforced
+CoordinateCouplerConstraints. It refuses up front what it cannot model: an
+unknown joint, function or wrap object type, and (:data:`UNSUPPORTED`)
+kinematic constraints other than coordinate couplers of one independent
+coordinate and force elements other than muscles that act on the skeleton.
+Those can be dropped on request (``ignore_unsupported=True``); a warning then
+names each one.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from .model import (
     Body,
     ConditionalPathPoint,
     Coordinate,
+    CoordinateCoupler,
     Joint,
     Marker,
     MeshGeometry,
@@ -30,13 +35,19 @@ from .model import (
     MovingPathPoint,
     Muscle,
     PathPoint,
+    PathWrap,
     Transform,
     TransformAxis,
+    WrapCylinder,
+    WrapEllipsoid,
+    WrapObject,
+    WrapSphere,
+    WrapTorus,
     breadth_first,
     frozen_array,
 )
 
-__all__ = ["read_osim", "JOINT_TYPES", "MUSCLE_TYPES"]
+__all__ = ["read_osim", "JOINT_TYPES", "MUSCLE_TYPES", "WRAP_TYPES", "UNSUPPORTED"]
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
@@ -78,15 +89,54 @@ _PASSIVE_FORCES = (
     "SpringGeneralizedForce",
     "PointToPointSpring",
     "BushingForce",
+    "FunctionBasedBushingForce",
     "ExpressionBasedBushingForce",
     "ExpressionBasedCoordinateForce",
+    "ExpressionBasedPointToPointForce",
+    "ExpressionBasedPathForce",
+    "PathSpring",
     "ElasticFoundationForce",
     "HuntCrossleyForce",
     "SmoothSphereHalfSpaceForce",
+    "ExponentialContactForce",
+    "MeyerFregly2016Force",
     "Ligament",
     "Blankevoort1991Ligament",
     "PrescribedForce",
 )
+# OpenSim's kinematic constraints other than CoordinateCouplerConstraint.
+_CONSTRAINTS = (
+    "WeldConstraint",
+    "PointConstraint",
+    "ConstantDistanceConstraint",
+    "PointOnLineConstraint",
+    "RollingOnSurfaceConstraint",
+)
+# What ``ignore_unsupported`` drops (everything else unknown is an error):
+# these constraints, a CoordinateCouplerConstraint of several independent
+# coordinates (the function types read here take one argument), and these
+# force elements.
+UNSUPPORTED: tuple[str, ...] = (*_CONSTRAINTS, "CoordinateCouplerConstraint", *_PASSIVE_FORCES)
+
+WRAP_TYPES: dict[str, type[WrapObject]] = {
+    "WrapCylinder": WrapCylinder,
+    "WrapSphere": WrapSphere,
+    "WrapEllipsoid": WrapEllipsoid,
+    "WrapTorus": WrapTorus,
+}
+# OpenSim's WrapObject quadrant names -> (axis, sign).
+_QUADRANTS: dict[str, tuple[int, int]] = {
+    f"{sign}{axis}": (k, -1 if sign == "-" else 1)
+    for k, axes in enumerate(("xX", "yY", "zZ"))
+    for axis in axes
+    for sign in ("", "+", "-")
+}
+_ALL_QUADRANTS = ("all", "ALL", "All", "Unassigned", "")
+_WRAP_METHODS = {
+    name: name.lower()
+    for m in ("hybrid", "midpoint", "axial")
+    for name in (m, m.capitalize(), m.upper())
+}
 _MUSCLE_PARAMETERS = (
     "max_isometric_force",
     "optimal_fiber_length",
@@ -103,14 +153,15 @@ def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
 
     Args:
         path: The `.osim` file (OpenSim 3 or 4 document format).
-        ignore_unsupported: Drop wrap objects, constraints and passive force
-            elements with a warning instead of raising.
+        ignore_unsupported: Drop the elements of :data:`UNSUPPORTED` with a
+            warning instead of raising.
 
     Raises:
-        ModelFileError: The file is missing, is not well-formed XML, or uses an
-            unknown joint, function or muscle path element.
-        UnsupportedElementError: An element that changes the mechanics is
-            present and ``ignore_unsupported`` is false.
+        ModelFileError: The file is missing, is not well-formed XML, uses an
+            unknown joint, function, wrap object or muscle path element, or
+            names a body, coordinate or wrap object it lacks.
+        UnsupportedElementError: An element of :data:`UNSUPPORTED` is present
+            and ``ignore_unsupported`` is false.
     """
     path = Path(path)
     root = parse_xml(path)
@@ -191,9 +242,13 @@ class _Reader:
             bodies, joints = self.read_bodies_v3()
         bodies, joints = self.tree_order(bodies, joints)
         coordinates = tuple(c for j in joints for c in self.joint_coordinates[j.name])
-        muscles = self.read_muscles({c.name for c in coordinates}, {b.name for b in bodies})
+        wrap_objects = self.read_wrap_objects()
+        coord_names = {c.name for c in coordinates}
+        muscles = self.read_muscles(
+            coord_names, {b.name for b in bodies}, {w.name for w in wrap_objects}
+        )
         markers = self.read_markers()
-        self.check_constraints()
+        couplers = self.read_constraints(coord_names)
         return Model(
             name=self.m.get("name", Path(self.path).stem),
             source=self.path,
@@ -205,6 +260,8 @@ class _Reader:
             muscles=muscles,
             markers=markers,
             ignored=tuple(self.ignored),
+            wrap_objects=wrap_objects,
+            couplers=couplers,
         )
 
     def tree_order(self, bodies: dict[str, Body], joints: list[Joint]):
@@ -259,6 +316,16 @@ class _Reader:
         for f in comps if comps is not None else ():
             pending.append(("/componentset", f))
         self.resolve_offset_frames(pending)
+        # Frames that may own wrap objects (OpenSim: any PhysicalFrame).
+        self.wrap_owners = [("/ground", ground)] if ground is not None else []
+        self.wrap_owners += [
+            (f"/bodyset/{b.get('name', '')}", b) for b in _objects(self.m, "BodySet")
+        ]
+        self.wrap_owners += [
+            (f"{owner}/{f.get('name')}", f)
+            for owner, f in pending
+            if f.tag == "PhysicalOffsetFrame"
+        ]
         joints = [self.joint_v4(j) for j in joint_elems]
         return bodies, joints
 
@@ -283,7 +350,15 @@ class _Reader:
                 progress.append((owner_path, f))
             if not progress:
                 owner_path, f = pending[0]
-                raise self.err(f, f"parent frame {_text(f, 'socket_parent')!r} not found")
+                parent = _text(f, "socket_parent")
+                wraps = _wrap_elements(f)
+                if wraps:
+                    raise self.err(
+                        wraps[0],
+                        f"on frame {f.get('name')!r}, whose parent {parent!r} is not a body or "
+                        "frame of the model: a wrap object must be fixed in a body",
+                    )
+                raise self.err(f, f"parent frame {parent!r} not found")
             pending = [p for p in pending if p not in progress]
 
     def frame(self, owner_path: str, socket: str, elem: ET.Element) -> tuple[str, Transform]:
@@ -341,6 +416,9 @@ class _Reader:
     def read_bodies_v3(self):
         bodies: dict[str, Body] = {}
         joints = []
+        self.wrap_owners = [
+            (f"/bodyset/{b.get('name', '')}", b) for b in _objects(self.m, "BodySet")
+        ]
         for b in _objects(self.m, "BodySet"):
             name = b.get("name", "")
             xx, yy, zz, xy, xz, yz = (
@@ -421,10 +499,7 @@ class _Reader:
         coords = []
         for c in coord_elems:
             cname = c.get("name", "")
-            used = [a.kind for a in axes if a.coordinate == cname]
-            motion = _text(c, "motion_type") if not self.v4 else ""
-            if motion not in ("rotational", "translational", "coupled"):
-                motion = "translational" if used and used[0] == "translation" else "rotational"
+            motion = _motion_type(axes, cname)
             rng = self.floats(c, "range", 2, (-np.inf, np.inf))
             coords.append(
                 Coordinate(
@@ -471,7 +546,9 @@ class _Reader:
         return tuple(axes)
 
     # ---- muscles -----------------------------------------------------------------
-    def read_muscles(self, coords: set[str], bodies: set[str]) -> tuple[Muscle, ...]:
+    def read_muscles(
+        self, coords: set[str], bodies: set[str], wrap_objects: set[str]
+    ) -> tuple[Muscle, ...]:
         muscles = []
         for f in _objects(self.m, "ForceSet"):
             name = f.get("name", "")
@@ -496,6 +573,7 @@ class _Reader:
                         props[child.tag] = float(child.text)
                     except (TypeError, ValueError):
                         pass
+            path = self.path_points(f, name, coords, bodies)
             muscles.append(
                 Muscle(
                     name,
@@ -503,8 +581,9 @@ class _Reader:
                     **params,
                     activation_time_constant=props.pop("activation_time_constant", None),
                     deactivation_time_constant=props.pop("deactivation_time_constant", None),
-                    path=self.path_points(f, name, coords, bodies),
+                    path=path,
                     properties=props,
+                    wraps=self.path_wraps(f, name, len(path), wrap_objects),
                 )
             )
         return tuple(muscles)
@@ -513,9 +592,6 @@ class _Reader:
         gp = f.find("GeometryPath")
         if gp is None:
             raise self.err(f, "muscle without <GeometryPath>")
-        wraps = gp.find("PathWrapSet/objects")
-        for w in wraps if wraps is not None else ():
-            self.unsupported(w, f"muscle {muscle}", "wrapping surfaces are not modeled")
         points = []
         owner = f"/forceset/{muscle}/{gp.get('name', 'geometrypath')}"
         for p in gp.findall("PathPointSet/objects/*"):
@@ -568,6 +644,43 @@ class _Reader:
             raise self.err(f, f"muscle path has {len(points)} points, needs at least 2")
         return tuple(points)
 
+    def path_wraps(
+        self, f: ET.Element, muscle: str, n_points: int, wrap_objects: set[str]
+    ) -> tuple[PathWrap, ...]:
+        """The muscle's PathWraps (OpenSim 3 files may call them MuscleWrap)."""
+        out = []
+        gp = f.find("GeometryPath")
+        for w in gp.findall("PathWrapSet/objects/*") + gp.findall("MuscleWrapSet/objects/*"):
+            what = f"{_describe(w)} in muscle {muscle}"
+            if w.tag not in ("PathWrap", "MuscleWrap"):
+                raise ModelFileError(self.path, what, "expected <PathWrap>")
+            obj = _text(w, "wrap_object")
+            if obj not in wrap_objects:
+                known = ", ".join(sorted(wrap_objects)) or "none"
+                raise ModelFileError(
+                    self.path, what, f"wrap object {obj!r} is not in the model (it has: {known})"
+                )
+            method = _text(w, "method") or "hybrid"
+            if method == "Unassigned":
+                method = "hybrid"
+            if method not in _WRAP_METHODS:
+                raise ModelFileError(
+                    self.path, what, f"method {method!r}; expected hybrid, midpoint or axial"
+                )
+            rng = self.floats(w, "range", 2, (-1, -1))
+            if np.any(rng != np.round(rng)):
+                raise ModelFileError(self.path, what, f"range {rng} must be two integers")
+            first, last = (int(v) for v in rng)
+            if max(first, last) > n_points or (first >= 1 and last >= 1 and first > last):
+                raise ModelFileError(
+                    self.path,
+                    what,
+                    f"range {first} {last} lies outside the path's {n_points} points: expected "
+                    f"1-based first <= last <= {n_points} (or -1 for the first/last point)",
+                )
+            out.append(PathWrap(w.get("name", ""), obj, _WRAP_METHODS[method], (first, last)))
+        return tuple(out)
+
     def function_in(self, container: ET.Element, owner: str) -> Function:
         """The single function element inside ``container`` (e.g. <x_location>)."""
         if len(container) != 1:
@@ -587,13 +700,152 @@ class _Reader:
             out.append(Marker(name, body, frozen_array(x.rotation @ loc + x.translation)))
         return tuple(out)
 
-    def check_constraints(self) -> None:
+    # ---- wrap objects ---------------------------------------------------------------
+    def read_wrap_objects(self) -> tuple[WrapObject, ...]:
+        out: list[WrapObject] = []
+        seen: dict[str, str] = {}
+        for frame_path, owner in self.wrap_owners:
+            for w in _wrap_elements(owner):
+                if frame_path not in self.frames:
+                    raise self.err(w, f"its frame {frame_path} is not in the model")
+                body, x_frame = self.frames[frame_path]
+                obj = self.wrap_object(w, body, x_frame)
+                if obj.name in seen:
+                    raise self.err(
+                        w,
+                        f"wrap object name {obj.name!r} is used on {seen[obj.name]} and on {body}; "
+                        "PathWraps name wrap objects, so names must be unique",
+                    )
+                seen[obj.name] = body
+                out.append(obj)
+        return tuple(out)
+
+    def wrap_object(self, w: ET.Element, body: str, x_frame: Transform) -> WrapObject:
+        cls = WRAP_TYPES.get(w.tag)
+        if cls is None:
+            raise self.err(w, f"unknown wrap object type; supported: {', '.join(WRAP_TYPES)}")
+        frame = x_frame.compose(
+            Transform.from_xyz(
+                self.floats(w, "translation", 3, (0, 0, 0)),
+                self.floats(w, "xyz_body_rotation", 3, (0, 0, 0)),
+            )
+        )
+        name = _text(w, "quadrant")
+        if name in _ALL_QUADRANTS:
+            quadrant = "all"
+        elif name in _QUADRANTS:
+            quadrant = _QUADRANTS[name]
+        else:
+            raise self.err(w, f"quadrant {name!r}; expected all, +x, -x, +y, -y, +z or -z")
+        common = dict(
+            name=w.get("name", ""),
+            body=body,
+            frame=frame,
+            quadrant=quadrant,
+            active=(_text(w, "active") or "true").lower() == "true",
+        )
+        if cls is WrapEllipsoid:
+            dims = self.floats(w, "dimensions", 3, (0.05, 0.05, 0.05))
+            if np.any(dims <= 0):
+                raise self.err(w, f"dimensions {dims} must all be positive [m]")
+            return WrapEllipsoid(**common, dimensions=frozen_array(dims))
+        if cls is WrapTorus:
+            inner, outer = (
+                self.number(w, "inner_radius", 0.01),
+                self.number(w, "outer_radius", 0.05),
+            )
+            if not 0 < inner < outer:
+                raise self.err(
+                    w,
+                    f"inner_radius {inner}, outer_radius {outer}: expected 0 < inner < outer [m]",
+                )
+            return WrapTorus(**common, inner_radius=inner, outer_radius=outer)
+        # OpenSim's defaults: cylinder radius and length 1 m, sphere radius 0.05 m.
+        radius = self.number(w, "radius", 1.0 if cls is WrapCylinder else 0.05)
+        if not radius > 0:
+            raise self.err(w, f"radius {radius} must be positive [m]")
+        if cls is WrapSphere:
+            return WrapSphere(**common, radius=radius)
+        length = self.number(w, "length", 1.0)
+        if not length > 0:
+            raise self.err(w, f"length {length} must be positive [m]")
+        return WrapCylinder(**common, radius=radius, length=length)
+
+    # ---- constraints ----------------------------------------------------------------
+    def read_constraints(self, coords: set[str]) -> tuple[CoordinateCoupler, ...]:
+        couplers: list[CoordinateCoupler] = []
         for c in _objects(self.m, "ConstraintSet"):
             enforced = (_text(c, "isEnforced") or "true").lower() == "true"
             disabled = (_text(c, "isDisabled") or "false").lower() == "true"
             if not enforced or disabled:
                 continue
-            self.unsupported(c, "ConstraintSet", "kinematic constraints are not modeled")
+            if c.tag != "CoordinateCouplerConstraint":
+                self.unsupported(c, "ConstraintSet", "kinematic constraints are not modeled")
+                continue
+            coupler = self.coupler(c, coords)
+            if coupler is not None:
+                couplers.append(coupler)
+        dependents = [k.dependent for k in couplers]
+        for k in couplers:
+            if dependents.count(k.dependent) > 1:
+                raise self.err(
+                    None, f"coordinate {k.dependent!r} is the dependent of several couplers"
+                )
+            if k.independent[0] in dependents:
+                raise self.err(
+                    None,
+                    f"CoordinateCouplerConstraint {k.name!r}: its independent coordinate "
+                    f"{k.independent[0]!r} is another coupler's dependent; chains of couplers "
+                    "are not supported",
+                )
+        return tuple(couplers)
+
+    def coupler(self, c: ET.Element, coords: set[str]) -> CoordinateCoupler | None:
+        independent = tuple((_text(c, "independent_coordinate_names")).split())
+        dependent = _text(c, "dependent_coordinate_name")
+        for name in (*independent, dependent):
+            if name not in coords:
+                raise self.err(c, f"coordinate {name!r} is not in the model")
+        if len(independent) != 1:
+            self.unsupported(
+                c,
+                "ConstraintSet",
+                f"{len(independent)} independent coordinates; only couplers of one are modeled",
+            )
+            return None
+        if dependent in independent:
+            raise self.err(c, f"coordinate {dependent!r} is both independent and dependent")
+        holder = c.find("coupled_coordinates_function")
+        if holder is None:
+            raise self.err(c, "missing <coupled_coordinates_function>")
+        owner = f"CoordinateCouplerConstraint {c.get('name', '')}"
+        function = self.function(holder, owner)
+        return CoordinateCoupler(
+            c.get("name", ""),
+            independent,
+            dependent,
+            function,
+            self.number(c, "scale_factor", 1.0),
+        )
+
+
+def _motion_type(axes: tuple[TransformAxis, ...], coordinate: str) -> str:
+    """OpenSim 4's motion type of a coordinate, from the joint's axes (as
+    ``CustomJoint::constructCoordinates`` decides, whatever an OpenSim 3 file's
+    ``motion_type`` says): an axis taking it through a LinearFunction of slope
+    +-1 makes it rotational or translational (the last such axis wins); axes
+    that take it otherwise make it coupled, unless a pure axis does; a
+    coordinate no axis takes is Undefined in OpenSim, which converts and labels
+    it as it does coupled ones."""
+    motion = ""
+    for a in axes:
+        if a.coordinate != coordinate:
+            continue
+        if isinstance(a.function, LinearFunction) and abs(a.function.slope) == 1.0:
+            motion = "rotational" if a.kind == "rotation" else "translational"
+        elif not motion:
+            motion = "coupled"
+    return motion or "coupled"
 
 
 def parse_xml(path: Path) -> ET.Element:
@@ -607,6 +859,10 @@ def parse_xml(path: Path) -> ET.Element:
         raise ModelFileError(str(path), "", f"malformed XML ({e})") from None
     except OSError as e:
         raise ModelFileError(str(path), "", f"cannot read ({e.strerror})") from None
+
+
+def _wrap_elements(frame: ET.Element) -> list[ET.Element]:
+    return frame.findall("WrapObjectSet/objects/*")
 
 
 def _objects(model: ET.Element, set_tag: str):

@@ -11,15 +11,18 @@ A refused input must give exit code 2 and exactly one line on stderr,
 element, column, body or time at fault, with no traceback; with ``--debug``
 the exception propagates instead. Either way the output folder holds no
 file afterwards (no result, no temporary file). Unsupported elements (a
-wrap object on a muscle path, a kinematic constraint) are refused unless
-``--ignore-unsupported`` is given, and then one warning line names what was
-dropped. A mesh file that cannot be found is a warning for ``convert``.
+kinematic constraint other than a coordinate coupler, a force element other
+than a muscle) are refused unless ``--ignore-unsupported`` is given, and then
+one warning line names what was dropped. A mesh file that cannot be found is
+a warning for ``convert``. (Wrap objects and couplers themselves are read;
+their own bad input is in ``test_wrap_parsing.py``.)
 
 Cases by command:
 
 - model (convert, geometry, id, fk): missing file, malformed XML, unknown
-  joint type, unknown function type, PathWrap in a PathWrapSet, enforced
-  CoordinateCouplerConstraint (and both again with ``--ignore-unsupported``);
+  joint type, unknown function type, a PathWrap naming a wrap object the
+  model lacks, an enforced WeldConstraint and a PathSpring (both again with
+  ``--ignore-unsupported``);
 - motion (geometry, id, fk): missing file, truncated row, a column that is
   not a coordinate, NaN, ``--t0``/``--t1`` outside the motion or reversed;
 - loads (id): missing xml or data file, malformed xml, unknown body, NaN,
@@ -230,11 +233,17 @@ WRAP = (
     "</wrap_object><method>hybrid</method></PathWrap></objects>"
 )
 CONSTRAINT = (
-    '<objects><CoordinateCouplerConstraint name="knee_coupler"><isEnforced>true</isEnforced>'
-    "<independent_coordinate_names>knee_angle_r</independent_coordinate_names>"
-    "<dependent_coordinate_name>knee_angle_l</dependent_coordinate_name>"
-    "<coupled_coordinates_function><LinearFunction><coefficients>1 0</coefficients>"
-    "</LinearFunction></coupled_coordinates_function></CoordinateCouplerConstraint></objects>"
+    '<objects><WeldConstraint name="weld"><isEnforced>true</isEnforced>'
+    "<socket_frame1>/bodyset/femur_r</socket_frame1><socket_frame2>/bodyset/tibia_r"
+    "</socket_frame2></WeldConstraint></objects>"
+)
+SPRING = (
+    '<PathSpring name="band"><GeometryPath name="path"><PathPointSet><objects>'
+    '<PathPoint name="a"><socket_parent_frame>/bodyset/pelvis</socket_parent_frame>'
+    "<location>0 0 0</location></PathPoint>"
+    '<PathPoint name="b"><socket_parent_frame>/bodyset/femur_r</socket_parent_frame>'
+    "<location>0 -0.2 0</location></PathPoint></objects></PathPointSet></GeometryPath>"
+    "<resting_length>0.3</resting_length><stiffness>100</stiffness></PathSpring>"
 )
 
 
@@ -268,6 +277,11 @@ def _constraint(c: Case) -> Path:
     return c.model
 
 
+def _path_spring(c: Case) -> Path:
+    _replace(c.model, "<objects>", "<objects>" + SPRING, after='<ForceSet name="forceset">')
+    return c.model
+
+
 MODEL_CASES: dict[str, tuple[Callable[[Case], Path], tuple[str, ...], type[MrsolveError]]] = {
     "missing": (_missing_model, ("file not found",), ModelFileError),
     "malformed_xml": (_truncated_model, ("malformed XML", "line"), ModelFileError),
@@ -281,22 +295,23 @@ MODEL_CASES: dict[str, tuple[Callable[[Case], Path], tuple[str, ...], type[Mrsol
         ("<FooSpline>", "joint knee_r", "unsupported function type", "SimmSpline"),
         ModelFileError,
     ),
-    "wrap_object": (
+    "missing_wrap_object": (
         _wrap_object,
         (
             "<PathWrap name='hamstrings_r_femur_wrap'>",
             "muscle hamstrings_r",
-            "--ignore-unsupported",
+            "wrap object 'femur_cyl_r' is not in the model",
         ),
-        UnsupportedElementError,
+        ModelFileError,
     ),
     "constraint": (
         _constraint,
-        (
-            "<CoordinateCouplerConstraint name='knee_coupler'>",
-            "ConstraintSet",
-            "--ignore-unsupported",
-        ),
+        ("<WeldConstraint name='weld'>", "ConstraintSet", "--ignore-unsupported"),
+        UnsupportedElementError,
+    ),
+    "path_spring": (
+        _path_spring,
+        ("<PathSpring name='band'>", "ForceSet", "--ignore-unsupported"),
         UnsupportedElementError,
     ),
 }
@@ -314,10 +329,10 @@ def test_bad_model(capsys, case: Case, what: str, command: str) -> None:
 @pytest.mark.parametrize(
     "what, element",
     [
-        ("wrap_object", "<PathWrap name='hamstrings_r_femur_wrap'> in muscle hamstrings_r"),
-        ("constraint", "<CoordinateCouplerConstraint name='knee_coupler'> in ConstraintSet"),
+        ("constraint", "<WeldConstraint name='weld'> in ConstraintSet"),
+        ("path_spring", "<PathSpring name='band'> in ForceSet"),
     ],
-    ids=["wrap_object", "constraint"],
+    ids=["constraint", "path_spring"],
 )
 def test_unsupported_ignored_with_a_warning(
     capsys, case: Case, what: str, element: str, command: str
@@ -553,7 +568,7 @@ def test_console_script_debug_shows_the_traceback(case: Case) -> None:
 
 
 def test_console_script_ignore_unsupported_warns(case: Case) -> None:
-    _wrap_object(case)
+    _constraint(case)
     cwd = case.folder.parent
     r = _run(
         cwd,
@@ -568,7 +583,7 @@ def test_console_script_ignore_unsupported_warns(case: Case) -> None:
     )
     assert r.returncode == 0, r
     assert r.stderr.splitlines() == [
-        f"warning: in/{MODEL}: ignored <PathWrap name='hamstrings_r_femur_wrap'> in muscle "
-        "hamstrings_r: wrapping surfaces are not modeled"
+        f"warning: in/{MODEL}: ignored <WeldConstraint name='weld'> in ConstraintSet: "
+        "kinematic constraints are not modeled"
     ]
     assert _results("fk", case.out) == EXPECTED["fk"]
