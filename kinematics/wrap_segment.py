@@ -30,12 +30,26 @@ import numpy as np
 from mrsolve.models.exceptions import UnsupportedElementError
 from mrsolve.models.model import WrapCylinder, WrapEllipsoid, WrapObject, WrapSphere, WrapTorus
 
-__all__ = ["SegmentWrap", "Status", "STATUS_CODES", "wrap_segment", "segment_function"]
+from .wrap_math import COMPLEX_STEP, norm, rotate
+
+__all__ = [
+    "SegmentWrap",
+    "Status",
+    "STATUS_CODES",
+    "STATUS_NAMES",
+    "WrapRows",
+    "segment_function",
+    "segment_wrap_from_rows",
+    "wrap_segment",
+]
 
 # OpenSim's WrapObject::WrapAction, in its order (noWrap, insideRadius,
 # wrapped, mandatoryWrap).
 Status = Literal["no_wrap", "wrapped", "mandatory", "inside"]
 STATUS_CODES: dict[str, int] = {"no_wrap": 0, "inside": 1, "wrapped": 2, "mandatory": 3}
+STATUS_NAMES: tuple[Status, ...] = ("no_wrap", "inside", "wrapped", "mandatory")
+# Spacing of the surface points drawn along a wrap [m] (OpenSim's 2 mm).
+DRAW_STEP = 0.002
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,6 +94,72 @@ class SegmentWrap:
         """The result for a segment that does not wrap."""
         nan = np.full(3, np.nan)
         return SegmentWrap(status, nan, nan, 0.0, np.zeros((0, 3)), nan, nan)
+
+
+@dataclass(frozen=True, eq=False)
+class WrapRows:
+    """Many segments wrapped at once: the batch form of :class:`SegmentWrap`,
+    in which the vectorized wrap algorithms answer (arrays may be complex, see
+    :mod:`~mrsolve.kinematics.wrap_math`).
+
+    Attributes:
+        status: (n,) :data:`STATUS_CODES`.
+        r1, r2: (n, 3) tangent points, wrap frame [m] (NaN without a wrap).
+        length: (n,) length on the surface [m] (0 without a wrap).
+        screw_axis, screw_angle, screw_shift: the surface path as a screw
+            about an axis through the wrap frame's origin: r(t) =
+            Rot(axis, t angle) r1 + t shift, t in [0, 1] ((n, 3), (n,) [rad],
+            (n, 3) [m]); None where the type gives `points` instead.
+        points: Per row, (k, 3) surface points [m], or None.
+    """
+
+    status: np.ndarray
+    r1: np.ndarray
+    r2: np.ndarray
+    length: np.ndarray
+    screw_axis: np.ndarray | None = None
+    screw_angle: np.ndarray | None = None
+    screw_shift: np.ndarray | None = None
+    points: tuple[np.ndarray, ...] | None = None
+
+    def surface_points(self, i: int) -> np.ndarray:
+        """(k, 3) points from r1 to r2 of row `i`, about DRAW_STEP apart [m]."""
+        if self.status[i] < STATUS_CODES["wrapped"]:
+            return np.zeros((0, 3))
+        if self.points is not None:
+            return self.points[i]
+        steps = max(int(abs(float(np.real(self.length[i]))) / DRAW_STEP), 1)
+        t = np.linspace(0.0, 1.0, steps + 1)
+        r1 = np.real(self.r1[i])
+        axis = np.broadcast_to(np.real(self.screw_axis[i]), (t.size, 3))
+        turned = rotate(np.broadcast_to(r1, (t.size, 3)), axis, t * np.real(self.screw_angle[i]))
+        return turned + t[:, None] * np.real(self.screw_shift[i])
+
+
+def segment_wrap_from_rows(rows: Callable[[np.ndarray, np.ndarray], WrapRows], p, s) -> SegmentWrap:
+    """A :class:`SegmentWrap` from a vectorized, complex-step safe wrap
+    algorithm `rows(p_rows, s_rows)`: the segment itself and its six
+    complex-step perturbations in one call, so the gradients are exact."""
+    p, s = np.asarray(p, dtype=float), np.asarray(s, dtype=float)
+    step = 1j * COMPLEX_STEP * np.eye(3)
+    zero = np.zeros((3, 3))
+    p_rows = np.concatenate([p[None], p + step, p + zero]).astype(complex)
+    s_rows = np.concatenate([s[None], s + zero, s + step]).astype(complex)
+    out = rows(p_rows, s_rows)
+    status = STATUS_NAMES[int(out.status[0])]
+    if status not in ("wrapped", "mandatory"):
+        return SegmentWrap.unwrapped(status)
+    total = norm(p_rows - out.r1) + out.length + norm(out.r2 - s_rows)
+    grad = np.imag(total[1:]) / COMPLEX_STEP
+    return SegmentWrap(
+        status,
+        np.real(out.r1[0]),
+        np.real(out.r2[0]),
+        float(np.real(out.length[0])),
+        out.surface_points(0),
+        grad[:3],
+        grad[3:],
+    )
 
 
 SegmentFunction = Callable[..., SegmentWrap]
