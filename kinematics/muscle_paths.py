@@ -20,6 +20,15 @@ body Jacobian ``(J_v, J_w)`` at the body origin ``o``,
 ``e . dx/dq = [e, (x - o) x e] . [J_v; J_w]``, so each segment end
 contributes a unit wrench; the wrenches are summed per muscle and body and
 multiplied by the body Jacobians (one small matrix product per frame).
+
+Muscles with PathWraps take their paths from
+:mod:`~mrsolve.kinematics.path_wrapping` (OpenSim's wrapping procedure),
+whose complex-step gradients dl/dx of every path point and dl/d(twist) of
+every wrap frame become the same per-body wrenches: a point's gradient G at x
+on body b is [G, (x - o_b) x G], a wrap frame's (F, M) about its origin o_W
+is [F, M + (o_W - o_b) x F] on the wrap's body. With coordinate couplers,
+the moment arms are OpenSim's: on the constraint manifold
+(:mod:`~mrsolve.kinematics.couplers`).
 """
 
 from __future__ import annotations
@@ -30,6 +39,9 @@ import numpy as np
 import pinocchio as pin
 from mrsolve.models.model import ConditionalPathPoint, MovingPathPoint
 
+from .couplers import manifold_moment_arms
+from .path_switches import PathSwitch, find_switches
+from .path_wrapping import WrapStates, wrap_muscle
 from .skeleton import Skeleton
 
 __all__ = [
@@ -70,13 +82,23 @@ class PathGeometry:
     Attributes:
         length: (n, n_muscles) muscle-tendon length l_MT [m].
         moment_arm: (n, n_muscles, n_coord) r = -dl_MT/dq [m] (or [-] about
-            translational coordinates).
+            translational coordinates), as OpenSim's computeMomentArm
+            defines it: with the model's coordinate couplers enforced (see
+            :func:`~mrsolve.kinematics.couplers.manifold_moment_arms`).
         velocity: (n, n_muscles) lengthening velocity v_MT [m/s], or None.
+        partial_moment_arm: -dl_MT/dq with each coordinate moved alone
+            (couplers ignored); the same array as ``moment_arm`` when the
+            model has no couplers.
+        switches: Where a wrap engaged, disengaged, moved to another segment
+            or to the other side of its surface between consecutive frames
+            (:func:`~mrsolve.kinematics.path_switches.find_switches`).
     """
 
     length: np.ndarray
     moment_arm: np.ndarray
     velocity: np.ndarray | None
+    partial_moment_arm: np.ndarray | None = None
+    switches: tuple[PathSwitch, ...] = ()
 
 
 def body_kinematics(skel: Skeleton, q: np.ndarray, jacobians: bool = True) -> FrameKinematics:
@@ -185,11 +207,12 @@ def path_points(
     muscles: tuple[str, ...] | None = None,
     kinematics: FrameKinematics | None = None,
 ) -> list[list[np.ndarray]]:
-    """The muscles' current path points in ground at poses `q`.
+    """The muscles' current paths in ground at poses `q`.
 
     Conditional points are included only while active and moving points are
     where their location functions put them, exactly as :func:`path_geometry`
-    measures the paths.
+    measures the paths; a wrapped path runs over its wrap surfaces, each arc
+    drawn as points about 2 mm apart from one tangent point to the other.
 
     Args:
         skel: The skeleton.
@@ -199,8 +222,8 @@ def path_points(
             needed).
 
     Returns:
-        One list per frame, holding per muscle a (P_i, 3) array of its
-        active path points in ground, origin to insertion [m].
+        One list per frame, holding per muscle a (P_i, 3) array of its path
+        in ground, origin to insertion [m].
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     model = skel.model
@@ -217,12 +240,20 @@ def path_points(
         keep = np.flatnonzero(active[t])
         bounds = np.searchsorted(table.muscle[keep], np.arange(1, len(sel)))
         out.append(np.split(x[t, keep], bounds))
+    for k, m in enumerate(sel):
+        if m.wraps:
+            pts = table.muscle == k
+            wrapped = _wrap(skel, m, fk, x[:, pts], active[:, pts], slice(None), False, True)
+            for t in range(q.shape[0]):
+                out[t][k] = wrapped.paths[t]
     return out
 
 
 # Frames processed together by path_geometry (bounds its memory to a few
-# tens of MB whatever the length of the motion).
+# tens of MB whatever the length of the motion); a wrapped muscle's frames
+# are each evaluated in 3 N + 6 K complex-step directions.
 _CHUNK_FRAMES = 128
+_WRAP_CHUNK_FRAMES = 256
 
 
 def path_geometry(
@@ -244,18 +275,112 @@ def path_geometry(
     q = np.atleast_2d(np.asarray(q, dtype=float))
     model = skel.model
     sel = model.muscles if muscles is None else tuple(model.muscle(m) for m in muscles)
-    table = _path_table(skel, sel)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q)
     n, nc, nm = q.shape[0], skel.n_coordinates, len(sel)
     length = np.zeros((n, nm))
     dldq = np.zeros((n, nm, nc))
-    for t0 in range(0, n, _CHUNK_FRAMES):
-        frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
-        _path_chunk(table, fk, q, frames, nm, length[frames], dldq[frames])
+    plain = [k for k, m in enumerate(sel) if not m.wraps]
+    if plain:
+        table = _path_table(skel, [sel[k] for k in plain])
+        plain_length = np.zeros((n, len(plain)))
+        plain_dldq = np.zeros((n, len(plain), nc))
+        for t0 in range(0, n, _CHUNK_FRAMES):
+            frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
+            _path_chunk(table, fk, q, frames, len(plain), plain_length[frames], plain_dldq[frames])
+        length[:, plain] = plain_length
+        dldq[:, plain] = plain_dldq
+    states = {}
+    for k, m in enumerate(sel):
+        if m.wraps:
+            states[k] = _wrapped_geometry(skel, m, fk, q, length[:, k], dldq[:, k])
     velocity = None
     if qd is not None:
         velocity = np.einsum("nmc,nc->nm", dldq, np.atleast_2d(qd))
-    return PathGeometry(length, -dldq, velocity)
+    partial = -dldq
+    arm = manifold_moment_arms(model, q, partial) if model.couplers else partial
+    switches = find_switches(sel, states, q, length, partial)
+    return PathGeometry(length, arm, velocity, partial, switches)
+
+
+def _wrapped_geometry(skel, muscle, fk, q, length, dldq):
+    """Fill one wrapped muscle's `length` (n,) [m] and `dldq` (n, nc), chunk
+    by chunk; returns its wrap states over all frames."""
+    table = _path_table(skel, (muscle,))
+    bodies = table.body
+    n = q.shape[0]
+    nb = fk.rotations.shape[1]
+    nc = dldq.shape[1]
+    parts = []
+    for t0 in range(0, n, _WRAP_CHUNK_FRAMES):
+        frames = slice(t0, min(t0 + _WRAP_CHUNK_FRAMES, n))
+        qf = q[frames]
+        local, dlocal, moving_slot = _local_locations(table, qf, derivatives=True)
+        rot = fk.rotations[frames][:, bodies]
+        org = fk.origins[frames][:, bodies]
+        x = np.einsum("tpij,tpj->tpi", rot, local) + org
+        active = _active_points(table, qf)
+        w = _wrap(skel, muscle, fk, x, active, frames, True, False)
+        length[frames] = w.length
+        parts.append(w.states)
+        # Per-body wrenches of the gradients, then the body Jacobians.
+        nf = qf.shape[0]
+        wrench = np.zeros((nf, nb, 6))
+        g = w.point_gradient
+        np.add.at(wrench, (slice(None), bodies, slice(0, 3)), g)
+        np.add.at(wrench, (slice(None), bodies, slice(3, 6)), np.cross(x - org, g))
+        wrap_bodies, wrap_rot, wrap_org = _wrap_frames(skel, muscle, fk, frames)
+        body_org = fk.origins[frames][:, wrap_bodies]
+        f, mom = w.wrap_gradient[..., :3], w.wrap_gradient[..., 3:]
+        np.add.at(wrench, (slice(None), wrap_bodies, slice(0, 3)), f)
+        np.add.at(
+            wrench, (slice(None), wrap_bodies, slice(3, 6)), mom + np.cross(wrap_org - body_org, f)
+        )
+        jac = fk.jacobians[frames].reshape(nf, nb * 6, nc)
+        dldq[frames] = np.einsum("tk,tkc->tc", wrench.reshape(nf, nb * 6), jac)
+        for j in np.flatnonzero(moving_slot >= 0):
+            rg = np.einsum("tji,tj->ti", rot[:, j], g[:, j])
+            dldq[frames] += np.einsum("ti,tic->tc", rg, dlocal[:, moving_slot[j]])
+    return _concatenate_states(parts)
+
+
+def _wrap_frames(skel, muscle, fk, frames):
+    """Body index of each PathWrap's wrap object, and its frame in ground
+    ((n, K, 3, 3), (n, K, 3) [m]) at `frames`."""
+    model = skel.model
+    names = list(skel.body_frames)
+    objects = [model.wrap_object(w.wrap_object) for w in muscle.wraps]
+    b = np.array([names.index(o.body) for o in objects], dtype=int)
+    rot_b = fk.rotations[frames][:, b]
+    org_b = fk.origins[frames][:, b]
+    frame_rot = np.array([o.frame.rotation for o in objects])
+    frame_t = np.array([o.frame.translation for o in objects])
+    rot = np.einsum("tkij,kjl->tkil", rot_b, frame_rot)
+    org = np.einsum("tkij,kj->tki", rot_b, frame_t) + org_b
+    return b, rot, org
+
+
+def _wrap(skel, muscle, fk, x, active, frames, derivatives, paths):
+    objects = [skel.model.wrap_object(w.wrap_object) for w in muscle.wraps]
+    _, rot, org = _wrap_frames(skel, muscle, fk, frames)
+    return wrap_muscle(
+        muscle,
+        objects,
+        x,
+        active,
+        rot,
+        org,
+        derivatives=derivatives,
+        paths=paths,
+        source=skel.model.source,
+    )
+
+
+def _concatenate_states(parts: list[WrapStates]) -> WrapStates:
+    return WrapStates(
+        np.concatenate([p.wraps for p in parts]),
+        np.concatenate([p.segment for p in parts]),
+        np.concatenate([p.turn for p in parts]),
+    )
 
 
 def _path_chunk(

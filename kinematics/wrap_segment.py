@@ -38,6 +38,7 @@ __all__ = [
     "STATUS_CODES",
     "STATUS_NAMES",
     "WrapRows",
+    "segment_caller",
     "segment_function",
     "segment_wrap_from_rows",
     "wrap_segment",
@@ -208,12 +209,17 @@ def wrap_segment(
             cylinder (also inside the torus) then refines its tangent points;
             passed to the functions that take it.
     """
-    fn = segment_function(obj)
-    p, s = np.asarray(p, dtype=float), np.asarray(s, dtype=float)
-    if _takes_several_wraps(fn):
-        return fn(obj, p, s, method, several_wraps=several_wraps)
-    return fn(obj, p, s, method)
+    call = segment_caller(obj, method, several_wraps)
+    return call(np.asarray(p, dtype=float), np.asarray(s, dtype=float))
 
 
-def _takes_several_wraps(fn: SegmentFunction) -> bool:
-    return "several_wraps" in inspect.signature(fn).parameters
+def segment_caller(
+    obj: WrapObject, method: str, several_wraps: bool, source: str = ""
+) -> Callable[[np.ndarray, np.ndarray], SegmentWrap]:
+    """``f(p, s) -> SegmentWrap`` for `obj` with the PathWrap's `method`,
+    passing `several_wraps` to the functions that take it (see
+    :func:`segment_function` for `source`)."""
+    fn = segment_function(obj, source)
+    if "several_wraps" in inspect.signature(fn).parameters:
+        return lambda p, s: fn(obj, p, s, method, several_wraps=several_wraps)
+    return lambda p, s: fn(obj, p, s, method)
