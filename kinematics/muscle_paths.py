@@ -41,7 +41,7 @@ from mrsolve.models.model import ConditionalPathPoint, MovingPathPoint
 
 from .couplers import manifold_moment_arms
 from .path_switches import PathSwitch, find_switches
-from .path_wrapping import WrapStates, wrap_muscle
+from .path_wrapping import Directions, WrapJob, WrapStates, wrap_muscles
 from .skeleton import Skeleton
 
 __all__ = [
@@ -240,12 +240,22 @@ def path_points(
         keep = np.flatnonzero(active[t])
         bounds = np.searchsorted(table.muscle[keep], np.arange(1, len(sel)))
         out.append(np.split(x[t, keep], bounds))
-    for k, m in enumerate(sel):
-        if m.wraps:
-            pts = table.muscle == k
-            wrapped = _wrap(skel, m, fk, x[:, pts], active[:, pts], slice(None), False, True)
-            for t in range(q.shape[0]):
-                out[t][k] = wrapped.paths[t]
+    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    jobs = [
+        _job(
+            skel,
+            sel[k],
+            fk,
+            slice(None),
+            x[:, table.muscle == k],
+            active[:, table.muscle == k],
+            None,
+        )
+        for k in wrapped
+    ]
+    for k, w in zip(wrapped, wrap_muscles(jobs, paths=True, source=model.source), strict=True):
+        for t in range(q.shape[0]):
+            out[t][k] = w.paths[t]
     return out
 
 
@@ -289,10 +299,11 @@ def path_geometry(
             _path_chunk(table, fk, q, frames, len(plain), plain_length[frames], plain_dldq[frames])
         length[:, plain] = plain_length
         dldq[:, plain] = plain_dldq
+    wrapped = [k for k, m in enumerate(sel) if m.wraps]
     states = {}
-    for k, m in enumerate(sel):
-        if m.wraps:
-            states[k] = _wrapped_geometry(skel, m, fk, q, length[:, k], dldq[:, k])
+    if wrapped:
+        found = _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq)
+        states = dict(zip(wrapped, found, strict=True))
     velocity = None
     if qd is not None:
         velocity = np.einsum("nmc,nc->nm", dldq, np.atleast_2d(qd))
@@ -302,45 +313,91 @@ def path_geometry(
     return PathGeometry(length, arm, velocity, partial, switches)
 
 
-def _wrapped_geometry(skel, muscle, fk, q, length, dldq):
-    """Fill one wrapped muscle's `length` (n,) [m] and `dldq` (n, nc), chunk
-    by chunk; returns its wrap states over all frames."""
-    table = _path_table(skel, (muscle,))
-    bodies = table.body
+def _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq) -> list[WrapStates]:
+    """Fill the wrapped muscles' (indices `wrapped` of `sel`) columns of
+    `length` (n, nm) [m] and `dldq` (n, nm, nc), all muscles at once, chunk
+    by chunk; returns their wrap states over all frames."""
     n = q.shape[0]
-    nb = fk.rotations.shape[1]
-    nc = dldq.shape[1]
-    parts = []
+    setup = []
+    for k in wrapped:
+        muscle = sel[k]
+        setup.append((k, muscle, _path_table(skel, (muscle,)), _moving_coordinates(skel, muscle)))
+    parts = [[] for _ in wrapped]
     for t0 in range(0, n, _WRAP_CHUNK_FRAMES):
         frames = slice(t0, min(t0 + _WRAP_CHUNK_FRAMES, n))
         qf = q[frames]
-        local, dlocal, moving_slot = _local_locations(table, qf, derivatives=True)
-        rot = fk.rotations[frames][:, bodies]
-        org = fk.origins[frames][:, bodies]
-        x = np.einsum("tpij,tpj->tpi", rot, local) + org
-        active = _active_points(table, qf)
-        w = _wrap(skel, muscle, fk, x, active, frames, True, False)
-        length[frames] = w.length
-        parts.append(w.states)
-        # Per-body wrenches of the gradients, then the body Jacobians.
-        nf = qf.shape[0]
-        wrench = np.zeros((nf, nb, 6))
-        g = w.point_gradient
-        np.add.at(wrench, (slice(None), bodies, slice(0, 3)), g)
-        np.add.at(wrench, (slice(None), bodies, slice(3, 6)), np.cross(x - org, g))
-        wrap_bodies, wrap_rot, wrap_org = _wrap_frames(skel, muscle, fk, frames)
-        body_org = fk.origins[frames][:, wrap_bodies]
-        f, mom = w.wrap_gradient[..., :3], w.wrap_gradient[..., 3:]
-        np.add.at(wrench, (slice(None), wrap_bodies, slice(0, 3)), f)
-        np.add.at(
-            wrench, (slice(None), wrap_bodies, slice(3, 6)), mom + np.cross(wrap_org - body_org, f)
-        )
-        jac = fk.jacobians[frames].reshape(nf, nb * 6, nc)
-        dldq[frames] = np.einsum("tk,tkc->tc", wrench.reshape(nf, nb * 6), jac)
-        for j in np.flatnonzero(moving_slot >= 0):
-            rg = np.einsum("tji,tj->ti", rot[:, j], g[:, j])
-            dldq[frames] += np.einsum("ti,tic->tc", rg, dlocal[:, moving_slot[j]])
-    return _concatenate_states(parts)
+        jobs = []
+        for _, muscle, table, coords in setup:
+            local, dlocal, moving_slot = _local_locations(table, qf, derivatives=True)
+            rot = fk.rotations[frames][:, table.body]
+            x = np.einsum("tpij,tpj->tpi", rot, local) + fk.origins[frames][:, table.body]
+            directions = None
+            if coords.size:
+                directions = _directions(
+                    skel, muscle, fk, frames, x, rot, dlocal, moving_slot, coords
+                )
+            jobs.append(_job(skel, muscle, fk, frames, x, _active_points(table, qf), directions))
+        results = wrap_muscles(jobs, source=skel.model.source)
+        for part, (k, _, _, coords), w in zip(parts, setup, results, strict=True):
+            length[frames, k] = w.length
+            if coords.size:
+                dldq[frames, k][:, coords] = w.derivative
+            part.append(w.states)
+    return [_concatenate_states(p) for p in parts]
+
+
+def _moving_coordinates(skel, muscle) -> np.ndarray:
+    """The coordinates that change the muscle's path: those whose joint moves
+    some but not all of the bodies of its points and wrap objects (the others
+    move the path rigidly), and those its moving points' locations take."""
+    model = skel.model
+    used = {p.body for p in muscle.path} | {
+        model.wrap_object(w.wrap_object).body for w in muscle.wraps
+    }
+    parent = {j.child: j.parent for j in model.joints}
+    joint_of = {j.name: j.child for j in model.joints}
+
+    def ancestors(body):
+        out = {body}
+        while body in parent:
+            body = parent[body]
+            out.add(body)
+        return out
+
+    # A coordinate's joint moves the bodies below its child body.
+    moved_by = {}
+    for c in model.coordinates:
+        child = joint_of[c.joint]
+        moved_by[c.name] = {b for b in used if child in ancestors(b)}
+    out = [
+        k
+        for k, c in enumerate(model.coordinates)
+        if 0 < len(moved_by[c.name]) < len(used)
+        or any(isinstance(p, MovingPathPoint) and c.name in p.coordinates for p in muscle.path)
+    ]
+    return np.array(out, dtype=int)
+
+
+def _directions(skel, muscle, fk, frames, x, rot, dlocal, moving_slot, coords) -> Directions:
+    """How the muscle's points and wrap frames move per unit of each of
+    `coords`, from the body Jacobians (and the moving points' location
+    functions)."""
+    table_bodies = np.array([list(skel.body_frames).index(p.body) for p in muscle.path])
+    jac = fk.jacobians[frames][:, :, :, coords]  # (n, nb, 6, D)
+    jv, jw = jac[:, :, :3], jac[:, :, 3:]
+    org = fk.origins[frames]
+    arm = x - org[:, table_bodies]  # (n, N, 3)
+    dx = np.moveaxis(jv[:, table_bodies], 3, 1) + np.cross(
+        np.moveaxis(jw[:, table_bodies], 3, 1), arm[:, None]
+    )
+    for j in np.flatnonzero(moving_slot >= 0):
+        dx[:, :, j] += np.einsum("tij,tjd->tdi", rot[:, j], dlocal[:, moving_slot[j]][..., coords])
+    wb, wrot, worg = _wrap_frames(skel, muscle, fk, frames)
+    w_jv = np.moveaxis(jv[:, wb], 3, 1)  # (n, D, K, 3)
+    w_jw = np.moveaxis(jw[:, wb], 3, 1)
+    drot = np.cross(w_jw[..., None, :], np.swapaxes(wrot, -1, -2)[:, None]).swapaxes(-1, -2)
+    dorg = w_jv + np.cross(w_jw, (worg - org[:, wb])[:, None])
+    return Directions(dx, drot, dorg)
 
 
 def _wrap_frames(skel, muscle, fk, frames):
@@ -359,20 +416,10 @@ def _wrap_frames(skel, muscle, fk, frames):
     return b, rot, org
 
 
-def _wrap(skel, muscle, fk, x, active, frames, derivatives, paths):
+def _job(skel, muscle, fk, frames, x, active, directions) -> WrapJob:
     objects = [skel.model.wrap_object(w.wrap_object) for w in muscle.wraps]
     _, rot, org = _wrap_frames(skel, muscle, fk, frames)
-    return wrap_muscle(
-        muscle,
-        objects,
-        x,
-        active,
-        rot,
-        org,
-        derivatives=derivatives,
-        paths=paths,
-        source=skel.model.source,
-    )
+    return WrapJob(muscle, objects, x, active, rot, org, directions)
 
 
 def _concatenate_states(parts: list[WrapStates]) -> WrapStates:

@@ -36,11 +36,11 @@ pose only (for one call on a fresh pose, as OpenSim's length after a change
 of pose).
 
 Derivatives are complex steps (:mod:`~mrsolve.kinematics.wrap_math`) through
-this whole procedure: each frame is evaluated once per direction, moving one
-path point along one ground axis or one wrap object's frame along one
-linear or angular ground axis, so the gradient of the length includes how
-every tangent point moves, through every pass. Wrap types whose algorithm
-is not complex-step safe (those answering only through the single-segment
+this whole procedure: each frame is evaluated once per given direction (the
+caller's: how the path points and wrap frames move per unit of one
+coordinate), so the derivative of the length includes how every tangent
+point moves, through every pass. Wrap types whose algorithm is not
+complex-step safe (those answering only through the single-segment
 interface) contribute their segment gradients ``dlength_dp``/``dlength_ds``
 instead, their tangent points moving with the wrap body: exact for a path
 with one wrap.
@@ -48,7 +48,6 @@ with one wrap.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,7 +58,16 @@ from .wrap_math import COMPLEX_STEP, norm
 from .wrap_segment import STATUS_CODES, WrapRows, segment_caller
 from .wrap_sphere import sphere_rows
 
-__all__ = ["CONVERGENCE", "MAX_PASSES", "MuscleWrapping", "WrapStates", "wrap_muscle"]
+__all__ = [
+    "CONVERGENCE",
+    "MAX_PASSES",
+    "Directions",
+    "MuscleWrapping",
+    "WrapJob",
+    "WrapStates",
+    "wrap_muscle",
+    "wrap_muscles",
+]
 
 # applyWrapObjects: stop the passes when the length changes less than this [m].
 CONVERGENCE = 0.0005
@@ -102,21 +110,32 @@ class MuscleWrapping:
 
     Attributes:
         length: (n,) l_MT [m].
-        point_gradient: (n, N, 3) dl/dx of every path point, ground [-]
-            (zero for inactive points); None without derivatives.
-        wrap_gradient: (n, K, 6) dl/d(twist) of every wrap object's frame:
-            force [-] then moment [m] about the wrap frame's origin, ground
-            axes; None without derivatives.
+        derivative: (n, D) dl along each of the D given directions [m per
+            unit], or None without directions.
         states: What each wrap did.
         paths: Per frame, the path polyline in ground, surface points of
             every wrap included (n arrays (k, 3) [m]); None unless asked.
     """
 
     length: np.ndarray
-    point_gradient: np.ndarray | None
-    wrap_gradient: np.ndarray | None
+    derivative: np.ndarray | None
     states: WrapStates
     paths: list[np.ndarray] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Directions:
+    """D directions of motion per frame, along which to differentiate.
+
+    Attributes:
+        x: (n, D, N, 3) velocity of every path point, ground [m per unit].
+        rot: (n, D, K, 3, 3) rate of every wrap frame's rotation matrix.
+        org: (n, D, K, 3) velocity of every wrap frame's origin [m per unit].
+    """
+
+    x: np.ndarray
+    rot: np.ndarray
+    org: np.ndarray
 
 
 @dataclass
@@ -164,6 +183,28 @@ class _Group:
     rows: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class WrapJob:
+    """One muscle's path over n frames, to wrap.
+
+    Attributes:
+        muscle: The muscle (its PathWraps).
+        objects: The wrap object of each PathWrap.
+        x: (n, N, 3) its path points in ground [m] (all, active or not).
+        active: (n, N) which points take part.
+        wrap_rot, wrap_org: (n, K, 3, 3), (n, K, 3) the wrap frames in ground.
+        directions: Differentiate along these (complex steps), or None.
+    """
+
+    muscle: Muscle
+    objects: list[WrapObject]
+    x: np.ndarray
+    active: np.ndarray
+    wrap_rot: np.ndarray
+    wrap_org: np.ndarray
+    directions: Directions | None = None
+
+
 def wrap_muscle(
     muscle: Muscle,
     objects: list[WrapObject],
@@ -172,72 +213,307 @@ def wrap_muscle(
     wrap_rot: np.ndarray,
     wrap_org: np.ndarray,
     *,
-    derivatives: bool,
+    directions: Directions | None = None,
     paths: bool = False,
     source: str = "",
 ) -> MuscleWrapping:
-    """The wrapped path of one muscle over n frames.
-
-    Args:
-        muscle: The muscle (its PathWraps).
-        objects: The wrap object of each PathWrap.
-        x: (n, N, 3) its path points in ground [m] (all, active or not).
-        active: (n, N) which points take part.
-        wrap_rot, wrap_org: (n, K, 3, 3), (n, K, 3) the wrap frames in ground.
-        derivatives: Compute the gradients (complex steps).
-        paths: Also return the path polylines with surface points.
-        source: The model file, for errors.
-    """
-    n, npts, _ = x.shape
-    nk = len(objects)
-    ndir = 3 * npts + 6 * nk if derivatives else 1
-    rows = _rows(x, wrap_rot, wrap_org, derivatives)
-    frame_of = np.repeat(np.arange(n), ndir)
-    kernels = [
-        _kernel(obj, w.method, nk > 1, source) for obj, w in zip(objects, muscle.wraps, strict=True)
-    ]
-    groups = _initial_groups(active[frame_of], nk)
-    length, groups = _apply(muscle, objects, kernels, rows, groups, paths)
-    lengths = np.real(length.reshape(n, ndir)[:, 0])
-    point_grad = wrap_grad = None
-    if derivatives:
-        grad = np.imag(length.reshape(n, ndir)) / COMPLEX_STEP
-        point_grad = grad[:, : 3 * npts].reshape(n, npts, 3)
-        wrap_grad = grad[:, 3 * npts :].reshape(n, nk, 6)
-    first = np.arange(n) * ndir
-    final = {int(r): g for g in groups for r in g.rows}
-    states = _states(rows, [final[int(r)] for r in first], first, nk)
-    drawn = [_polyline(rows, final[int(r)], int(r)) for r in first] if paths else None
-    return MuscleWrapping(lengths, point_grad, wrap_grad, states, drawn)
+    """The wrapped path of one muscle over n frames (see :class:`WrapJob`
+    for the arguments; `paths`: also return the polylines with surface
+    points; `source`: the model file, for errors)."""
+    job = WrapJob(muscle, objects, x, active, wrap_rot, wrap_org, directions)
+    return wrap_muscles([job], paths=paths, source=source)[0]
 
 
-def _rows(x, wrap_rot, wrap_org, derivatives: bool) -> _Rows:
-    """Rows of the computation: one per frame, or with derivatives one per
-    (frame, direction) with that direction's complex step applied."""
+def wrap_muscles(
+    jobs: list[WrapJob], *, paths: bool = False, source: str = ""
+) -> list[MuscleWrapping]:
+    """:func:`wrap_muscle` for several muscles at once: each step of the
+    procedure calls each wrap algorithm once for every muscle's candidates."""
+    state = [_Path(job, paths) for job in jobs]
+    for kk in range(MAX_PASSES):
+        for i in range(max((p.nk for p in state), default=0)):
+            requests = []
+            for p in state:
+                if i < p.nk and kk < p.passes:
+                    groups, p.groups = p.groups, []
+                    for g in groups:
+                        requests += p.prepare(g, i)
+            for req, out in zip(requests, _run(requests, source), strict=True):
+                req.path.groups += req.path.select(req, out)
+        for p in state:
+            if kk < p.passes:
+                p.end_pass(kk)
+        if not any(p.groups for p in state):
+            break
+    return [p.result() for p in state]
+
+
+@dataclass(frozen=True, eq=False)
+class _Request:
+    """The candidate segments of one group for one wrap, in its frame."""
+
+    path: _Path
+    group: _Group
+    slot: int
+    structure: tuple[int, ...]
+    candidates: list[int]
+    p: np.ndarray  # (C * R, 3) [m]
+    s: np.ndarray
+
+    @property
+    def k(self) -> int:
+        return self.group.order[self.slot]
+
+    @property
+    def obj(self) -> WrapObject:
+        return self.path.objects[self.k]
+
+
+class _Path:
+    """One muscle's rows and groups through the procedure."""
+
+    def __init__(self, job: WrapJob, keep_source: bool):
+        n = job.x.shape[0]
+        self.n, self.nk = n, len(job.objects)
+        self.muscle, self.objects = job.muscle, job.objects
+        self.per_frame = max(job.directions.x.shape[1], 1) if job.directions is not None else 1
+        self.has_directions = job.directions is not None and job.directions.x.shape[1] > 0
+        self.rows = _rows(job.x, job.wrap_rot, job.wrap_org, job.directions)
+        frame_of = np.repeat(np.arange(n), self.per_frame)
+        self.groups = _initial_groups(job.active[frame_of], self.nk)
+        self.finished: list[_Group] = []
+        nrows = frame_of.size
+        self.length = np.zeros(nrows, dtype=self.rows.x.dtype)
+        self.last = np.full(nrows, np.inf)
+        self.passes = 1 if self.nk < 2 else MAX_PASSES
+        npts = job.x.shape[1]
+        self.ranges = [_point_range(w.range, npts) for w in job.muscle.wraps]
+        self.keep_source = keep_source
+
+    def prepare(self, g: _Group, i: int) -> list[_Request]:
+        """Remove the slot-i wrap's tangent points from group g and, if it
+        may wrap, the request for its candidates (else g moves on as is)."""
+        rows, k = self.rows, g.order[i]
+        structure = list(g.structure)
+        if _tangent(k, 1) in structure:
+            at = structure.index(_tangent(k, 1))
+            del structure[at : at + 2]
+        structure = tuple(structure)
+        rows.last_status[g.rows, i] = NO_WRAP
+        moved_on = _Group(structure, g.order, g.rows)
+        if not self.objects[k].active:
+            self.groups.append(moved_on)
+            return []
+        lo, hi = self.ranges[k]
+        points = [e for e in structure if e >= 0 and lo <= e <= hi]
+        if not points:
+            # OpenSim returns from applyWrapObjects: this path wraps no further.
+            self.finished.append(moved_on)
+            return []
+        start, end = structure.index(points[0]), structure.index(points[-1])
+        candidates = [
+            a for a in range(start, end) if not _same_object(self.objects, *structure[a : a + 2])
+        ]
+        if not candidates:
+            self.groups.append(moved_on)
+            return []
+        r = g.rows
+        p = np.concatenate([rows.position(r, structure[a]) for a in candidates])
+        s = np.concatenate([rows.position(r, structure[a + 1]) for a in candidates])
+        nc = len(candidates)
+        rot = np.tile(rows.rot[r, k], (nc, 1, 1))
+        org = np.tile(rows.org[r, k], (nc, 1))
+        pw = np.einsum("rji,rj->ri", rot, p - org)
+        sw = np.einsum("rji,rj->ri", rot, s - org)
+        return [_Request(self, g, i, structure, candidates, pw, sw)]
+
+    def select(self, req: _Request, out: WrapRows) -> list[_Group]:
+        """OpenSim's choice among the candidates of `req` (the first
+        mandatory, else the wrapped one adding least length), per row; the
+        resulting groups."""
+        rows, g, k = self.rows, req.group, req.k
+        structure, candidates = req.structure, req.candidates
+        if not np.iscomplexobj(rows.x):
+            # Batched with other muscles' complex steps: this one has none.
+            out = _real(out)
+        r = g.rows
+        nr, nc = r.size, len(candidates)
+        status = out.status.reshape(nc, nr)
+        mandatory = status == MANDATORY
+        any_mandatory = mandatory.any(axis=0)
+        first_mandatory = np.argmax(mandatory, axis=0)
+        # OpenSim measures the length change of a candidate that wraps, until
+        # a mandatory one ends the search; that reads its ends' ground locations.
+        measured = (status == WRAPPED) & (np.cumsum(mandatory, axis=0) == 0)
+        cost = np.full((nc, nr), np.inf)
+        rot = np.tile(rows.rot[r, k], (nc, 1, 1))
+        org = np.tile(rows.org[r, k], (nc, 1))
+        r1g = np.einsum("rij,rj->ri", rot, out.r1) + org
+        r2g = np.einsum("rij,rj->ri", rot, out.r2) + org
+        for c, a in enumerate(candidates):
+            m = measured[c]
+            if not m.any():
+                continue
+            rr = r[m]
+            at = c * nr + np.flatnonzero(m)
+            pg, sg = rows.ground(rr, structure[a]), rows.ground(rr, structure[a + 1])
+            change = norm(pg - r1g[at]) + out.length[at] + norm(sg - r2g[at]) - norm(pg - sg)
+            cost[c, m] = np.where(np.isnan(np.real(change)), np.inf, np.real(change))
+        shortest = np.argmin(cost, axis=0)
+        wrapped = np.isfinite(cost.min(axis=0))
+        best = np.where(any_mandatory, first_mandatory, np.where(wrapped, shortest, -1))
+        rows.last_status[r, req.slot] = np.where(any_mandatory, MANDATORY, status[-1])
+        out_groups = []
+        for b in np.unique(best):
+            sel = best == b
+            rr = r[sel]
+            if b < 0:
+                out_groups.append(_Group(structure, g.order, rr))
+                continue
+            flat = b * nr + np.flatnonzero(sel)
+            rows.t1[rr, k] = out.r1[flat]
+            rows.t2[rr, k] = out.r2[flat]
+            rows.arc[rr, k] = out.length[flat]
+            rows.turn[rr, k] = _turn(out, flat)
+            if self.keep_source:
+                rows.source[k][rr] = [(out, int(f)) for f in flat]
+            a = candidates[b] + 1
+            new = structure[:a] + (_tangent(k, 1), _tangent(k, 2)) + structure[a:]
+            out_groups.append(_Group(new, g.order, rr))
+        return out_groups
+
+    def end_pass(self, kk: int) -> None:
+        """Lengths at the end of pass kk; converged rows finish; after the
+        first pass, OpenSim's order swap."""
+        still = []
+        for g in self.groups:
+            self.length[g.rows] = _path_length(self.rows, g, self.objects)
+            converged = np.abs(np.real(self.length[g.rows]) - self.last[g.rows]) < CONVERGENCE
+            self.last[g.rows] = np.real(self.length[g.rows])
+            if kk == self.passes - 1 or converged.all():
+                self.finished.append(g)
+                continue
+            if converged.any():
+                self.finished.append(_Group(g.structure, g.order, g.rows[converged]))
+                g = _Group(g.structure, g.order, g.rows[~converged])
+            still += _maybe_swap(g, self.rows) if kk == 0 else [g]
+        self.groups = still
+
+    def result(self) -> MuscleWrapping:
+        groups = self.finished + self.groups
+        for g in groups:
+            self.length[g.rows] = _path_length(self.rows, g, self.objects)
+        length = self.length.reshape(self.n, self.per_frame)
+        derivative = np.imag(length) / COMPLEX_STEP if self.has_directions else None
+        first = np.arange(self.n) * self.per_frame
+        final = {int(r): g for g in groups for r in g.rows}
+        states = _states(self.rows, [final[int(r)] for r in first], first, self.nk)
+        drawn = None
+        if self.keep_source:
+            drawn = [_polyline(self.rows, final[int(r)], int(r)) for r in first]
+        return MuscleWrapping(np.real(length[:, 0]), derivative, states, drawn)
+
+
+def _run(requests: list[_Request], source: str) -> list[WrapRows]:
+    """Every request's wrap results: one call per vectorized wrap type for
+    all of them, the single-segment functions of the others per request."""
+    out: list[WrapRows | None] = [None] * len(requests)
+    for kind, run in ((WrapCylinder, _cylinders), (WrapSphere, _spheres)):
+        batch = [k for k, q in enumerate(requests) if type(q.obj) is kind]
+        if not batch:
+            continue
+        sizes = [requests[k].p.shape[0] for k in batch]
+        rows = run([requests[k] for k in batch])
+        for k, part in zip(batch, _split(rows, sizes), strict=True):
+            out[k] = part
+    for k, q in enumerate(requests):
+        if out[k] is None:
+            several = q.path.nk > 1
+            method = q.path.muscle.wraps[q.k].method
+            out[k] = _segment_rows(segment_caller(q.obj, method, several, source), q.p, q.s)
+    return out
+
+
+def _per_row(requests: list[_Request], value) -> np.ndarray:
+    return np.concatenate([np.full(q.p.shape[0], value(q)) for q in requests])
+
+
+def _cylinders(requests: list[_Request]) -> WrapRows:
+    return cylinder_rows(
+        np.concatenate([q.p for q in requests]),
+        np.concatenate([q.s for q in requests]),
+        _per_row(requests, lambda q: q.obj.radius),
+        _per_row(requests, lambda q: q.obj.length),
+        _per_row(requests, lambda q: q.obj.wrap_axis),
+        _per_row(requests, lambda q: q.obj.wrap_sign),
+        _per_row(requests, lambda q: q.path.nk > 1),
+    )
+
+
+def _spheres(requests: list[_Request]) -> WrapRows:
+    return sphere_rows(
+        np.concatenate([q.p for q in requests]),
+        np.concatenate([q.s for q in requests]),
+        _per_row(requests, lambda q: q.obj.radius),
+        _per_row(requests, lambda q: q.obj.wrap_axis),
+        _per_row(requests, lambda q: q.obj.wrap_sign),
+    )
+
+
+def _real(rows: WrapRows) -> WrapRows:
+    def real(a):
+        return None if a is None else np.real(a)
+
+    return WrapRows(
+        rows.status,
+        real(rows.r1),
+        real(rows.r2),
+        real(rows.length),
+        real(rows.screw_axis),
+        real(rows.screw_angle),
+        real(rows.screw_shift),
+        rows.points,
+    )
+
+
+def _split(rows: WrapRows, sizes: list[int]) -> list[WrapRows]:
+    """`rows` cut into consecutive parts of the given sizes."""
+    out, at = [], 0
+    for n in sizes:
+        sl = slice(at, at + n)
+        at += n
+
+        def cut(a, sl=sl):
+            return None if a is None else a[sl]
+
+        out.append(
+            WrapRows(
+                rows.status[sl],
+                rows.r1[sl],
+                rows.r2[sl],
+                rows.length[sl],
+                cut(rows.screw_axis),
+                cut(rows.screw_angle),
+                cut(rows.screw_shift),
+                cut(rows.points),
+            )
+        )
+    return out
+
+
+def _rows(x, wrap_rot, wrap_org, directions: Directions | None) -> _Rows:
+    """Rows of the computation: one per frame, or one per (frame, direction)
+    with that direction's complex step applied."""
     n, npts, _ = x.shape
     nk = wrap_rot.shape[1]
-    if not derivatives:
+    if directions is None or directions.x.shape[1] == 0:
         x_r, rot_r, org_r = x.astype(float), wrap_rot.astype(float), wrap_org.astype(float)
     else:
-        ndir = 3 * npts + 6 * nk
         h = 1j * COMPLEX_STEP
-        x_r = np.repeat(x[:, None], ndir, axis=1).astype(complex)
-        rot_r = np.repeat(wrap_rot[:, None], ndir, axis=1).astype(complex)
-        org_r = np.repeat(wrap_org[:, None], ndir, axis=1).astype(complex)
-        for j in range(npts):
-            for a in range(3):
-                x_r[:, 3 * j + a, j, a] += h
-        eye = np.eye(3)
-        for k in range(nk):
-            base = 3 * npts + 6 * k
-            for a in range(3):
-                org_r[:, base + a, k, a] += h
-                # Turning about ground axis a: R -> (I + h [e_a]x) R.
-                skew = np.cross(eye[a], eye)  # rows: e_a x e_i, i.e. [e_a]x^T
-                rot_r[:, base + 3 + a, k] += h * np.einsum("ij,njk->nik", -skew, wrap_rot[:, k])
-        x_r = x_r.reshape(n * ndir, npts, 3)
-        rot_r = rot_r.reshape(n * ndir, nk, 3, 3)
-        org_r = org_r.reshape(n * ndir, nk, 3)
+        ndir = directions.x.shape[1]
+        x_r = (x[:, None] + h * directions.x).reshape(n * ndir, npts, 3)
+        rot_r = (wrap_rot[:, None] + h * directions.rot).reshape(n * ndir, nk, 3, 3)
+        org_r = (wrap_org[:, None] + h * directions.org).reshape(n * ndir, nk, 3)
     nrows = x_r.shape[0]
     dtype = x_r.dtype
     return _Rows(
@@ -265,125 +541,9 @@ def _initial_groups(active: np.ndarray, nk: int) -> list[_Group]:
     ]
 
 
-def _apply(muscle, objects, kernels, rows: _Rows, groups: list[_Group], keep_source):
-    """Run applyWrapObjects on every group; returns the final length of every
-    row [m] and the final groups."""
-    nk = len(objects)
-    nrows = rows.x.shape[0]
-    length = np.zeros(nrows, dtype=rows.x.dtype)
-    last = np.full(nrows, np.inf)
-    finished: list[_Group] = []
-    passes = 1 if nk < 2 else MAX_PASSES
-    npts = rows.x.shape[1]
-    ranges = [_point_range(w.range, npts) for w in muscle.wraps]
-    for kk in range(passes):
-        for i in range(nk):
-            next_groups = []
-            for g in groups:
-                next_groups += _wrap_group(
-                    g, i, objects, kernels, ranges, rows, finished, keep_source
-                )
-            groups = next_groups
-        still = []
-        for g in groups:
-            length[g.rows] = _path_length(rows, g, objects)
-            converged = np.abs(np.real(length[g.rows]) - last[g.rows]) < CONVERGENCE
-            last[g.rows] = np.real(length[g.rows])
-            if kk == passes - 1 or converged.all():
-                finished.append(g)
-                continue
-            if converged.any():
-                finished.append(_Group(g.structure, g.order, g.rows[converged]))
-                g = _Group(g.structure, g.order, g.rows[~converged])
-            if kk == 0:
-                still += _maybe_swap(g, rows)
-            else:
-                still.append(g)
-        groups = still
-        if not groups:
-            break
-    for g in finished:
-        length[g.rows] = _path_length(rows, g, objects)
-    return length, finished
-
-
 def _point_range(rng: tuple[int, int], npts: int) -> tuple[int, int]:
     first, last = rng
     return (0 if first < 1 else first - 1), (npts - 1 if last < 1 else last - 1)
-
-
-def _wrap_group(g, i, objects, kernels, ranges, rows, finished, keep_source):
-    """Apply the order-slot-i wrap to group g; returns the resulting groups
-    (rows whose wrapping stopped go to `finished`)."""
-    k = g.order[i]
-    structure = list(g.structure)
-    if _tangent(k, 1) in structure:
-        at = structure.index(_tangent(k, 1))
-        del structure[at : at + 2]
-    structure = tuple(structure)
-    rows.last_status[g.rows, i] = NO_WRAP
-    if not objects[k].active:
-        return [_Group(structure, g.order, g.rows)]
-    lo, hi = ranges[k]
-    points = [e for e in structure if e >= 0 and lo <= e <= hi]
-    if not points:
-        # OpenSim returns from applyWrapObjects: this path wraps no further.
-        finished.append(_Group(structure, g.order, g.rows))
-        return []
-    start, end = structure.index(points[0]), structure.index(points[-1])
-    candidates = [a for a in range(start, end) if not _same_object(objects, *structure[a : a + 2])]
-    if not candidates:
-        return [_Group(structure, g.order, g.rows)]
-    r = g.rows
-    nr, nc = r.size, len(candidates)
-    p = np.concatenate([rows.position(r, structure[a]) for a in candidates])
-    s = np.concatenate([rows.position(r, structure[a + 1]) for a in candidates])
-    rot = np.tile(rows.rot[r, k], (nc, 1, 1))
-    org = np.tile(rows.org[r, k], (nc, 1))
-    pw = np.einsum("rji,rj->ri", rot, p - org)
-    sw = np.einsum("rji,rj->ri", rot, s - org)
-    out = kernels[k](pw, sw, objects[k])
-    status = out.status.reshape(nc, nr)
-    mandatory = status == MANDATORY
-    any_mandatory = mandatory.any(axis=0)
-    first_mandatory = np.argmax(mandatory, axis=0)
-    # OpenSim measures the length change of a candidate that wraps, until a
-    # mandatory one ends the search; that reads its ends' ground locations.
-    measured = (status == WRAPPED) & (np.cumsum(mandatory, axis=0) == 0)
-    cost = np.full((nc, nr), np.inf)
-    r1g = np.einsum("rij,rj->ri", rot, out.r1) + org
-    r2g = np.einsum("rij,rj->ri", rot, out.r2) + org
-    for c, a in enumerate(candidates):
-        m = measured[c]
-        if not m.any():
-            continue
-        rr = r[m]
-        at = c * nr + np.flatnonzero(m)
-        pg, sg = rows.ground(rr, structure[a]), rows.ground(rr, structure[a + 1])
-        change = norm(pg - r1g[at]) + out.length[at] + norm(sg - r2g[at]) - norm(pg - sg)
-        cost[c, m] = np.where(np.isnan(np.real(change)), np.inf, np.real(change))
-    shortest = np.argmin(cost, axis=0)
-    wrapped = np.isfinite(cost.min(axis=0))
-    best = np.where(any_mandatory, first_mandatory, np.where(wrapped, shortest, -1))
-    rows.last_status[r, i] = np.where(any_mandatory, MANDATORY, status[-1])
-    out_groups = []
-    for b in np.unique(best):
-        sel = best == b
-        rr = r[sel]
-        if b < 0:
-            out_groups.append(_Group(structure, g.order, rr))
-            continue
-        flat = b * nr + np.flatnonzero(sel)
-        rows.t1[rr, k] = out.r1[flat]
-        rows.t2[rr, k] = out.r2[flat]
-        rows.arc[rr, k] = out.length[flat]
-        rows.turn[rr, k] = _turn(out, flat)
-        if keep_source:
-            rows.source[k][rr] = [(out, int(f)) for f in flat]
-        a = candidates[b] + 1
-        new = structure[:a] + (_tangent(k, 1), _tangent(k, 2)) + structure[a:]
-        out_groups.append(_Group(new, g.order, rr))
-    return out_groups
 
 
 def _same_object(objects, a: int, b: int) -> bool:
@@ -459,37 +619,6 @@ def _polyline(rows: _Rows, g: _Group, r: int) -> np.ndarray:
             pts = wrap_rows.surface_points(i)
             out.append(pts @ np.real(rows.rot[r, k]).T + np.real(rows.org[r, k]))
     return np.concatenate(out)
-
-
-def _kernel(obj: WrapObject, method: str, several_wraps: bool, source: str) -> Callable:
-    """The vectorized wrap algorithm of `obj`'s type, as f(p, s, obj) ->
-    WrapRows for (R, 3) ends in its frame."""
-    if isinstance(obj, WrapCylinder):
-
-        def cylinder(p, s, o):
-            n = p.shape[0]
-            return cylinder_rows(
-                p,
-                s,
-                np.full(n, o.radius),
-                np.full(n, o.length),
-                np.full(n, o.wrap_axis),
-                np.full(n, o.wrap_sign),
-                several_wraps,
-            )
-
-        return cylinder
-    if isinstance(obj, WrapSphere):
-
-        def sphere(p, s, o):
-            n = p.shape[0]
-            return sphere_rows(
-                p, s, np.full(n, o.radius), np.full(n, o.wrap_axis), np.full(n, o.wrap_sign)
-            )
-
-        return sphere
-    call = segment_caller(obj, method, several_wraps, source)
-    return lambda p, s, o: _segment_rows(call, p, s)
 
 
 def _segment_rows(call, p, s) -> WrapRows:

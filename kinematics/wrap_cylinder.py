@@ -41,6 +41,7 @@ import numpy as np
 from mrsolve.models.model import WrapCylinder
 
 from .wrap_math import (
+    EPS,
     atan2,
     closest_point_on_line,
     cross,
@@ -50,7 +51,6 @@ from .wrap_math import (
     intersect_segment_plane,
     norm,
     normalize_or_zero,
-    rotate,
 )
 from .wrap_segment import STATUS_CODES, SegmentWrap, WrapRows, segment_wrap_from_rows
 
@@ -101,14 +101,14 @@ def wrap_cylinder(
     return segment_wrap_from_rows(rows, p, s)
 
 
-def cylinder_rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps: bool) -> WrapRows:
+def cylinder_rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -> WrapRows:
     """:func:`wrap_cylinder` for n segments at once (complex-step safe).
 
     Args:
         p1, p2: (n, 3) segment ends in each cylinder's frame [m].
         radius, length: (n,) cylinder dimensions [m].
         wrap_axis, wrap_sign: (n,) quadrant axis and sign (sign 0: all).
-        several_wraps: Whether the paths have several PathWraps.
+        several_wraps: Whether each path has several PathWraps (bool or (n,)).
     """
     with np.errstate(all="ignore"):
         return _rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps)
@@ -280,37 +280,44 @@ def _slide(r, own_axis_point, other_axis_point, plane, d, dn):
 def _helix(p1, p2, r1, r2, long_wrap, rows, radius, several_wraps):
     """The helix from r1 to r2 (the long way round where `long_wrap`): its
     angle about the axis [rad] and axial rise [m], after OpenSim's tangency
-    refinement when the path has several wraps (r1, r2 updated)."""
+    refinement when the path has several wraps (r1, r2 updated).
+
+    The refinement only slides r1 and r2 along the axis (see
+    :func:`_slide_to_tangency`), so the angle stays and the loop works on
+    their axial coordinates."""
     angle, axial = _helix_angle(r1, r2, long_wrap)
-    if not several_wraps:
+    rows = rows & np.broadcast_to(several_wraps, rows.shape)
+    if not rows.any():
         return r1, r2, angle, axial
-    r1, r2 = r1.copy(), r2.copy()
+    z1, z2 = r1[:, 2].copy(), r2[:, 2].copy()
+    turn = np.where(long_wrap, -angle, angle)  # signed angle the helix turns r1 by
+    flat = (radius * angle) ** 2
     iterations = np.zeros(r1.shape[0], dtype=int)
-    todo = rows.copy()
-    sense = np.where(long_wrap, -1.0, 1.0)
+    todo = rows
     while True:
-        arc = np.real(np.sqrt((radius * angle) ** 2 + axial**2))
-        steps = np.maximum((arc / SURFACE_STEP).astype(int), 1)
+        axial = z2 - z1
+        steps = np.maximum((np.real(np.sqrt(flat + axial**2)) / SURFACE_STEP).astype(int), 1)
         todo &= (steps >= 2) & (iterations < _MAX_ITERATIONS)
         k = np.flatnonzero(todo)
         if k.size == 0:
-            return r1, r2, angle, axial
+            break
         t = 1.0 / steps[k]
-        dn = np.broadcast_to(_DN, (k.size, 3))
-
-        def helix_point(tt, kk=k, dn=dn):
-            return rotate(r1[kk], dn, sense[kk] * tt * angle[kk]) + dn * (tt * axial[kk])[:, None]
-
-        new1, moved1 = _adjust_tangent_point(p1[k], r1[k], helix_point(t))
-        r1[k] = new1
-        # OpenSim takes the second helix point from the r1 just adjusted.
-        new2, moved2 = _adjust_tangent_point(p2[k], r2[k], helix_point(1.0 - t))
-        r2[k] = new2
+        x1, y1 = r1[k, 0], r1[k, 1]
+        # The helix points at t and at 1 - t, the latter from the r1 just slid.
+        c, s = np.cos(turn[k] * t), np.sin(turn[k] * t)
+        w1 = (x1 * c - y1 * s, x1 * s + y1 * c, z1[k] + t * axial[k])
+        new1, moved1 = _slide_to_tangency(p1[k], x1, y1, z1[k], w1)
+        z1[k] = new1
+        c, s = np.cos(turn[k] * (1.0 - t)), np.sin(turn[k] * (1.0 - t))
+        w2 = (x1 * c - y1 * s, x1 * s + y1 * c, new1 + (1.0 - t) * axial[k])
+        new2, moved2 = _slide_to_tangency(p2[k], r2[k, 0], r2[k, 1], z2[k], w2)
+        z2[k] = new2
         again = moved1 | moved2
         iterations[k[again]] += 1
         todo[k[~again]] = False
-        a, z = _helix_angle(r1[k], r2[k], long_wrap[k])
-        angle[k], axial[k] = a, z
+    r1, r2 = r1.copy(), r2.copy()
+    r1[:, 2], r2[:, 2] = z1, z2
+    return r1, r2, angle, z2 - z1
 
 
 def _helix_angle(r1, r2, long_wrap):
@@ -327,19 +334,24 @@ def _helix_angle(r1, r2, long_wrap):
     return np.where(long_wrap, 2.0 * np.pi - angle, angle), axial
 
 
-def _adjust_tangent_point(p, r, w):
-    """OpenSim's _adjust_tangent_point: if the segment p->r and the helix
-    chord r->w meet the axis at angles more than TANGENCY_THRESHOLD apart,
-    move r 1.5 times towards where the line p-w crosses r's axial line.
-    Returns (r, moved)."""
-    n = r.shape[0]
-    dn = np.broadcast_to(_DN, (n, 3))
-    pr, _ = normalize_or_zero(r - p)
-    rw, _ = normalize_or_zero(w - r)
-    alpha = np.arccos(np.real(pr[:, 2]))
-    omega = np.arccos(np.real(rw[:, 2]))
+def _slide_to_tangency(p, rx, ry, rz, w):
+    """OpenSim's _adjust_tangent_point for a tangent point r = (rx, ry, rz):
+    if the segment p->r and the helix chord r->w meet the axis at angles more
+    than TANGENCY_THRESHOLD apart, move r 1.5 times towards the point of its
+    axial line closest to the line p-w (where OpenSim's IntersectLines puts
+    it). That only changes r's axial coordinate: returns (new rz, moved)."""
+    wx, wy, wz = w
+    alpha = np.arccos(_unit_z(rx - p[:, 0], ry - p[:, 1], rz - p[:, 2]))
+    omega = np.arccos(_unit_z(wx - rx, wy - ry, wz - rz))
     moved = np.abs(alpha - omega) > TANGENCY_THRESHOLD
-    p_a, _ = closest_point_on_line(p, r, dn)
-    w_a, _ = closest_point_on_line(w, r, dn)
-    _, _, meet, _, _ = intersect_lines(p, w, p_a, w_a)
-    return np.where(moved[:, None], r + 1.5 * (meet - r), r), moved
+    ux, uy, uz = wx - p[:, 0], wy - p[:, 1], wz - p[:, 2]
+    along = ((rx - p[:, 0]) * ux + (ry - p[:, 1]) * uy) / (ux * ux + uy * uy)
+    meet = p[:, 2] + along * uz
+    return np.where(moved, rz + 1.5 * (meet - rz), rz), moved
+
+
+def _unit_z(x, y, z):
+    """Real part of the z component of (x, y, z) normalized (0 if shorter than EPS)."""
+    x, y, z = np.real(x), np.real(y), np.real(z)
+    mag = np.sqrt(x * x + y * y + z * z)
+    return np.where(mag >= EPS, z / np.where(mag >= EPS, mag, 1.0), 0.0)

@@ -41,11 +41,14 @@ _ROUNDOFF = 2e-13
 
 def dot(a, b):
     """Row-wise dot product (..., 3) x (..., 3) -> (...)."""
-    return np.sum(a * b, axis=-1)
+    return np.einsum("...i,...i->...", a, b)
 
 
 def cross(a, b):
-    return np.cross(a, b)
+    """Row-wise cross product of (..., 3) stacks (broadcasting)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def norm(a):
@@ -57,8 +60,9 @@ def normalize_or_zero(a):
     """(a / |a|, |a|), with a zero vector where |a| < EPS (WrapMath::NormalizeOrZero)."""
     mag = norm(a)
     ok = np.real(mag) >= EPS
-    unit = a / np.where(ok, mag, 1.0)[..., None]
-    return np.where(ok[..., None], unit, 0.0), mag
+    if ok.all():
+        return a / mag[..., None], mag
+    return a * np.where(ok, 1.0 / np.where(ok, mag, 1.0), 0.0)[..., None], mag
 
 
 def dsign(x):
