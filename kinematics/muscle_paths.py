@@ -33,7 +33,7 @@ the moment arms are OpenSim's: on the constraint manifold
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -92,6 +92,8 @@ class PathGeometry:
         switches: Where a wrap engaged, disengaged, moved to another segment
             or to the other side of its surface between consecutive frames
             (:func:`~mrsolve.kinematics.path_switches.find_switches`).
+        wrap_states: Per wrapped muscle (by name), what each of its PathWraps
+            did at each frame.
     """
 
     length: np.ndarray
@@ -99,6 +101,7 @@ class PathGeometry:
     velocity: np.ndarray | None
     partial_moment_arm: np.ndarray | None = None
     switches: tuple[PathSwitch, ...] = ()
+    wrap_states: dict[str, WrapStates] = field(default_factory=dict)
 
 
 def body_kinematics(skel: Skeleton, q: np.ndarray, jacobians: bool = True) -> FrameKinematics:
@@ -310,7 +313,8 @@ def path_geometry(
     partial = -dldq
     arm = manifold_moment_arms(model, q, partial) if model.couplers else partial
     switches = find_switches(sel, states, q, length, partial)
-    return PathGeometry(length, arm, velocity, partial, switches)
+    by_name = {sel[k].name: st for k, st in states.items()}
+    return PathGeometry(length, arm, velocity, partial, switches, by_name)
 
 
 def _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq) -> list[WrapStates]:
