@@ -5,8 +5,12 @@ moment arms jump, which a solver following the motion has to cope with.
 
 A switch is found between consecutive frames from what each PathWrap did
 (:class:`~mrsolve.kinematics.path_wrapping.WrapStates`): whether it has
-tangent points in the path, after which path element, and the sign of its
-arc's rotation vector (the side the path passes).
+tangent points in the path, on which segment of the path points, and the
+sign of its arc's rotation vector (the side the path passes). A jump of the
+length that no such change explains (OpenSim's far-side sphere arcs turn
+negative, its refinement of tangent points with several wraps may not
+settle) is reported too: more than the moment arms' change times the step
+(what a kink gives) plus :data:`JUMP_FLOOR`.
 """
 
 from __future__ import annotations
@@ -17,9 +21,11 @@ from typing import Literal
 import numpy as np
 from mrsolve.models.model import Muscle
 
-__all__ = ["PathSwitch", "find_switches", "describe_switches"]
+__all__ = ["JUMP_FLOOR", "PathSwitch", "find_switches", "describe_switches"]
 
-SwitchKind = Literal["engage", "disengage", "segment", "side"]
+SwitchKind = Literal["engage", "disengage", "segment", "side", "jump"]
+# A length jump smaller than this is not reported on its own [m].
+JUMP_FLOOR = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,8 +38,10 @@ class PathSwitch:
         frame: Index of the first frame after the switch (the switch lies
             between frames ``frame - 1`` and ``frame``).
         kind: ``engage``, ``disengage``, ``segment`` (the wrap moved to
-            another segment of the path) or ``side`` (the path passes the
-            other side of the surface).
+            another segment of the path), ``side`` (the path passes the
+            other side of the surface) or ``jump`` (the length jumps while
+            every wrap keeps its state; `wrap_object` is then the muscle's
+            first).
         length_jump: l_MT(frame) - l_MT(frame - 1) minus the change the
             moment arms predict, -(r(frame) + r(frame - 1))/2 . dq [m]: zero
             to first order where the length is smooth.
@@ -73,6 +81,7 @@ def find_switches(
         predicted = -0.5 * np.einsum("tc,tc->t", arm[1:] + arm[:-1], dq)
         jump = np.diff(length[:, m]) - predicted
         arm_jump = np.diff(arm, axis=0)
+        changed = np.zeros(dq.shape[0], dtype=bool)
         for k, w in enumerate(muscles[m].wraps):
             a, b = st.wraps[:-1, k], st.wraps[1:, k]
             both = a & b
@@ -85,6 +94,7 @@ def find_switches(
                 ("side", both & ~moved & flipped),
             )
             for kind, where in kinds:
+                changed |= where
                 for t in np.flatnonzero(where):
                     found.append(
                         PathSwitch(
@@ -96,6 +106,18 @@ def find_switches(
                             arm_jump[t],
                         )
                     )
+        kink = np.abs(arm_jump).max(axis=1) * np.abs(dq).max(axis=1)
+        for t in np.flatnonzero(~changed & (np.abs(jump) > kink + JUMP_FLOOR)):
+            found.append(
+                PathSwitch(
+                    muscles[m].name,
+                    muscles[m].wraps[0].wrap_object,
+                    int(t + 1),
+                    "jump",
+                    float(jump[t]),
+                    arm_jump[t],
+                )
+            )
     found.sort(key=lambda s: (s.frame, s.muscle, s.wrap_object))
     return tuple(found)
 

@@ -93,8 +93,8 @@ class WrapStates:
 
     Attributes:
         wraps: (n, K) whether wrap k has tangent points in the final path.
-        segment: (n, K) index of the path element (in the final path) just
-            before wrap k's first tangent point, -1 without a wrap.
+        segment: (n, K) index of the last path point (of the muscle's
+            points) before wrap k's tangent points, -1 without a wrap.
         turn: (n, K, 3) the wrap's rotation vector (screw axis times angle,
             ground axes [rad]); its sign tells which side the path passes.
     """
@@ -602,7 +602,8 @@ def _states(rows: _Rows, groups: list[_Group], first: np.ndarray, nk: int) -> Wr
         for k in range(nk):
             if _tangent(k, 1) in g.structure:
                 wraps[t, k] = True
-                segment[t, k] = g.structure.index(_tangent(k, 1)) - 1
+                at = g.structure.index(_tangent(k, 1))
+                segment[t, k] = max(e for e in g.structure[:at] if e >= 0)
                 turn[t, k] = np.real(rows.rot[r, k]) @ rows.turn[r, k]
     return WrapStates(wraps, segment, turn)
 
