@@ -13,11 +13,16 @@
   the range) and ``coupled_joint.osim`` (a two-coordinate CustomJoint whose
   translations are a SimmSpline and a LinearFunction of the flexion angle,
   and a MovingPathPoint with a SimmSpline). Both files load in OpenSim 4.6,
-  which the last test checks when the ``opensim`` package is installed.
+  which the last test checks when the ``opensim`` package is installed (in a
+  process of its own, ``tests/opensim_worker.py``).
 """
 
 from __future__ import annotations
 
+import importlib.util
+import json
+import subprocess
+import sys
 from functools import cache
 from pathlib import Path
 
@@ -32,6 +37,7 @@ from mrsolve.models.osim import read_osim
 from mrsolve.models.paths import data_dir
 
 HERE = Path(__file__).parent / "data"
+WORKER = Path(__file__).parent / "opensim_worker.py"
 SHARED_MODELS = {
     "gait10dof18musc": "gait10dof18musc/subject01.osim",
     "gait2392": "gait2392/subject01_simbody.osim",
@@ -379,24 +385,29 @@ def test_coupled_joint_moment_arms_match_finite_differences():
         ("coupled_joint.osim", [[0.3, 0.2], [-1.5, -0.4], [1.7, 0.45], [0.0, 0.0]]),
     ],
 )
-def test_small_models_match_opensim(name: str, poses: list[list[float]]):
-    osim = pytest.importorskip("opensim")
-    osim.Logger.removeFileSink()
-    osim.Logger.setLevelString("error")
+def test_small_models_match_opensim(tmp_path, name: str, poses: list[list[float]]):
+    if importlib.util.find_spec("opensim") is None:
+        pytest.skip("the opensim package is not installed (pip install opensim)")
     model, skel = _small(name)
     q = np.array(poses)
     geo = path_geometry(skel, q)
-    om = osim.Model(str(HERE / name))
-    state = om.initSystem()
-    coords = om.getCoordinateSet()
-    muscles = om.getMuscles()
-    for k, pose in enumerate(poses):
-        for i, value in enumerate(pose):
-            coords.get(model.coordinate_names[i]).setValue(state, value, False)
-        om.realizePosition(state)
-        for j, mname in enumerate(model.muscle_names):
-            mu = muscles.get(mname)
-            assert abs(mu.getLength(state) - geo.length[k, j]) <= OPENSIM_TOL
-            for i, cname in enumerate(model.coordinate_names):
-                r = mu.computeMomentArm(state, coords.get(cname))
-                assert abs(r - geo.moment_arm[k, j, i]) <= OPENSIM_TOL
+    # OpenSim runs in a process of its own (its wheel and CasADi's clash).
+    spec = {"coordinates": list(model.coordinate_names), "poses": poses}
+    (tmp_path / "in.json").write_text(json.dumps(spec))
+    subprocess.run(
+        [
+            sys.executable,
+            str(WORKER),
+            str(HERE / name),
+            f"{tmp_path}/in.json",
+            f"{tmp_path}/out.json",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    ref = json.loads((tmp_path / "out.json").read_text())
+    cols = [ref["muscles"].index(m) for m in model.muscle_names]
+    length = np.array(ref["length"])[:, cols]
+    arm = np.array(ref["moment_arm"])[:, cols]
+    assert np.abs(length - geo.length).max() <= OPENSIM_TOL
+    assert np.abs(arm - geo.moment_arm).max() <= OPENSIM_TOL

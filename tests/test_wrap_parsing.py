@@ -42,6 +42,7 @@ def test_wrap_objects_as_written():
         "elbow_ball",
         "elbow_roll",
         "shoulder_ball",
+        "elbow_front",
         "ring",
         "inactive_roll",
         "forearm_roll",
