@@ -97,8 +97,22 @@ def _opensim_interval(knots: FloatArray, x: FloatArray) -> NDArray[np.intp]:
     """Index k with knots[k] <= x <= knots[k+1], chosen the way OpenSim's
     bisection chooses it (which matters when x is exactly an interior knot of
     a discontinuous function). x is clipped into the knot range first."""
-    n = knots.size
+    shape = np.shape(x)
     x = np.clip(x, knots[0], knots[-1])
+    # Strictly between two knots the interval is unique: a sorted search finds
+    # it. On a knot (or NaN) the bisection's path decides, so it is replayed
+    # for those elements only.
+    x = np.atleast_1d(x)
+    k = np.searchsorted(knots, x, side="right") - 1
+    tie = ~(x > knots[k])
+    if tie.any():
+        k[tie] = _bisection_interval(knots, x[tie])
+    return k.reshape(shape)
+
+
+def _bisection_interval(knots: FloatArray, x: FloatArray) -> NDArray[np.intp]:
+    """OpenSim's bisection for the interval of each x (within the knot range)."""
+    n = knots.size
     lo = np.zeros(x.shape, dtype=np.intp)
     hi = np.full(x.shape, n, dtype=np.intp)
     k = np.zeros(x.shape, dtype=np.intp)
@@ -111,6 +125,21 @@ def _opensim_interval(knots: FloatArray, x: FloatArray) -> NDArray[np.intp]:
         lo = np.where(right, k, lo)
         active = left | right
     return k
+
+
+def _with_ends(x: FloatArray, knots: FloatArray, ends, inside: FloatArray) -> FloatArray:
+    """``inside``, except below / above the knots and within ROUNDOFF_ERROR of
+    the first / last knot, where ``ends`` (four values, in that order of
+    precedence) apply: how OpenSim's splines treat the ends."""
+    below, above = x < knots[0], x > knots[-1]
+    at_first = np.abs(x - knots[0]) <= _ROUNDOFF_ERROR
+    at_last = np.abs(x - knots[-1]) <= _ROUNDOFF_ERROR
+    # Nested where: np.select costs ~50 us per call, which the one-pose
+    # evaluations of inverse kinematics pay hundreds of times per frame.
+    out = np.where(at_last, ends[3], inside)
+    out = np.where(at_first, ends[2], out)
+    out = np.where(above, ends[1], out)
+    return np.where(below, ends[0], out)
 
 
 def _solve_tridiagonal(
@@ -365,10 +394,7 @@ class SimmSpline(Function):
         else:
             inside = 2.0 * c[k] + 6.0 * t * d[k]
             ends = (0.0, 0.0, 2.0 * c[0], 2.0 * c[-1])
-        below, above = x < xs[0], x > xs[-1]
-        at_first = np.abs(x - xs[0]) <= _ROUNDOFF_ERROR
-        at_last = np.abs(x - xs[-1]) <= _ROUNDOFF_ERROR
-        return np.select([below, above, at_first, at_last], ends, inside)
+        return _with_ends(x, xs, ends, inside)
 
 
 @dataclass(frozen=True)
@@ -408,10 +434,7 @@ class PiecewiseLinearFunction(Function):
         else:
             inside = b[k]
             ends = (b[0], b[-1], b[0], b[-1])
-        below, above = x < xs[0], x > xs[-1]
-        at_first = np.abs(x - xs[0]) <= _ROUNDOFF_ERROR
-        at_last = np.abs(x - xs[-1]) <= _ROUNDOFF_ERROR
-        return np.select([below, above, at_first, at_last], ends, inside)
+        return _with_ends(x, xs, ends, inside)
 
 
 @dataclass(frozen=True)
