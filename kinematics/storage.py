@@ -377,6 +377,7 @@ def format_sto(
     in_degrees: bool | None = None,
     time_format: str = ".8f",
     value_format: str = ".10g",
+    description: str = "",
 ) -> str:
     """The text :func:`write_sto` writes (see there for the arguments)."""
     times, labels, data, t_name, t_deg = _parts(table_or_parts)
@@ -389,7 +390,7 @@ def format_sto(
             raise ValueError(f"column label {lab!r} is empty or holds a tab or newline")
     out = [
         f"{name}\nversion=1\nnRows={len(times)}\nnColumns={len(labels) + 1}\n"
-        f"inDegrees={'yes' if in_degrees else 'no'}\n{_ENDHEADER}\n",
+        f"inDegrees={'yes' if in_degrees else 'no'}\n{description}{_ENDHEADER}\n",
         "time\t" + "\t".join(labels) + "\n",
     ]
     for t, row in zip(times.tolist(), data.tolist(), strict=True):
@@ -407,6 +408,7 @@ def write_sto(
     in_degrees: bool | None = None,
     time_format: str = ".8f",
     value_format: str = ".10g",
+    description: str = "",
 ) -> Path:
     """Write a storage file in OpenSim's ``.sto`` format, atomically.
 
@@ -419,6 +421,9 @@ def write_sto(
         time_format: :func:`format` spec of the time column (``.8f`` as in
             the reference files).
         value_format: :func:`format` spec of the values (``.10g``).
+        description: Text written as it is between the ``inDegrees`` line
+            and ``endheader`` (OpenSim's storage description; lines end
+            with newlines).
 
     Returns:
         The path written.
@@ -442,6 +447,7 @@ def write_sto(
         in_degrees=in_degrees,
         time_format=time_format,
         value_format=value_format,
+        description=description,
     )
     folder = p.parent if str(p.parent) else Path(".")
     if not folder.is_dir():

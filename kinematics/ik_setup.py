@@ -1,0 +1,269 @@
+"""OpenSim inverse kinematics setup files (``<InverseKinematicsTool>``).
+
+What is read, with OpenSim 4.6's defaults where the file leaves it out:
+
+- ``IKTaskSet``: ``IKMarkerTask`` (``apply`` true, ``weight`` 0) and
+  ``IKCoordinateTask`` (``apply`` true, ``weight`` 0, ``value_type``
+  ``default_value`` | ``manual_value`` | ``from_file``, ``value`` 0). A manual
+  value is in the coordinate's internal unit ([rad] or [m]), as OpenSim
+  uses it.
+- ``model_file``, ``marker_file``, ``coordinate_file``,
+  ``results_directory``, ``output_motion_file``: paths, relative to the
+  setup file's folder (OpenSim changes into that folder before it reads or
+  writes them); empty or ``Unassigned`` means none.
+- ``time_range`` (default -Inf to Inf: the whole trial), ``accuracy``
+  (1e-5), ``constraint_weight`` (Inf), ``report_errors`` (true),
+  ``report_marker_locations`` (false).
+
+The tool's ``name`` attribute is kept: OpenSim names its error file
+``<name>_ik_marker_errors.sto``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from mrsolve.models.exceptions import DataFileError
+
+__all__ = ["IKMarkerTask", "IKCoordinateTask", "IKSetup", "read_ik_setup", "VALUE_TYPES"]
+
+#: IKCoordinateTask value types, as OpenSim spells them.
+VALUE_TYPES = ("default_value", "manual_value", "from_file")
+ValueType = Literal["default_value", "manual_value", "from_file"]
+
+
+@dataclass(frozen=True)
+class IKMarkerTask:
+    """Track a marker: its squared distance to the measured one, weighted.
+
+    Attributes:
+        name: Marker name (in the model and the .trc).
+        apply: Whether the task is used.
+        weight: [-], >= 0.
+    """
+
+    name: str
+    apply: bool = True
+    weight: float = 0.0
+
+
+@dataclass(frozen=True)
+class IKCoordinateTask:
+    """Track a coordinate value: weight * (q - value)^2.
+
+    Attributes:
+        name: Coordinate name.
+        apply: Whether the task is used.
+        weight: [1/rad^2 or 1/m^2 relative to the marker term], >= 0.
+        value_type: Where the target comes from (:data:`VALUE_TYPES`).
+        value: The target for ``manual_value`` [rad or m].
+    """
+
+    name: str
+    apply: bool = True
+    weight: float = 0.0
+    value_type: ValueType = "default_value"
+    value: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class IKSetup:
+    """An inverse kinematics setup, paths resolved.
+
+    Attributes:
+        source: The setup file ("" when built in memory).
+        name: The tool's name (may be "").
+        model_file: The model, or None.
+        marker_file: The marker trajectories (.trc), or None.
+        coordinate_file: Coordinate targets for ``from_file`` tasks, or None.
+        results_directory: Where OpenSim writes the error file.
+        output_motion_file: The motion to write, or None.
+        time_range: (start, end) [s]; infinite ends mean the trial's.
+        accuracy: OpenSim's convergence tolerance (mrsolve solves tighter).
+        constraint_weight: Inf: constraints are enforced.
+        report_errors: Write the marker errors file.
+        report_marker_locations: Write the model markers' locations.
+        marker_tasks: In file order.
+        coordinate_tasks: In file order.
+    """
+
+    source: str = ""
+    name: str = ""
+    model_file: Path | None = None
+    marker_file: Path | None = None
+    coordinate_file: Path | None = None
+    results_directory: Path = Path(".")
+    output_motion_file: Path | None = None
+    time_range: tuple[float, float] = (-math.inf, math.inf)
+    accuracy: float = 1e-5
+    constraint_weight: float = math.inf
+    report_errors: bool = True
+    report_marker_locations: bool = False
+    marker_tasks: tuple[IKMarkerTask, ...] = ()
+    coordinate_tasks: tuple[IKCoordinateTask, ...] = ()
+
+
+class _Reader:
+    """One pass over one setup document; names the file in every error."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.folder = path.parent
+
+    def fail(self, elem: ET.Element | None, problem: str) -> DataFileError:
+        where = ""
+        if elem is not None:
+            name = elem.get("name")
+            where = f"<{elem.tag} name={name!r}>: " if name else f"<{elem.tag}>: "
+        return DataFileError(str(self.path), where + problem)
+
+    def text(self, elem: ET.Element, tag: str) -> str | None:
+        child = elem.find(tag)
+        if child is None:
+            return None
+        return (child.text or "").strip()
+
+    def number(self, elem: ET.Element, tag: str, default: float) -> float:
+        text = self.text(elem, tag)
+        if not text:
+            return default
+        try:
+            return float(text)
+        except ValueError:
+            raise self.fail(elem, f"<{tag}> is {text!r}; expected a number") from None
+
+    def flag(self, elem: ET.Element, tag: str, default: bool) -> bool:
+        text = self.text(elem, tag)
+        if not text:
+            return default
+        if text.lower() in ("true", "1"):
+            return True
+        if text.lower() in ("false", "0"):
+            return False
+        raise self.fail(elem, f"<{tag}> is {text!r}; expected true or false")
+
+    def file(self, elem: ET.Element, tag: str) -> Path | None:
+        text = self.text(elem, tag)
+        if not text or text == "Unassigned":
+            return None
+        return Path(os.path.normpath(self.folder / text))
+
+    def weight(self, task: ET.Element) -> float:
+        w = self.number(task, "weight", 0.0)
+        if not (w >= 0 and math.isfinite(w)):
+            raise self.fail(task, f"<weight> is {w}; expected a finite number >= 0")
+        return w
+
+    def marker_task(self, t: ET.Element) -> IKMarkerTask:
+        return IKMarkerTask(t.get("name", ""), self.flag(t, "apply", True), self.weight(t))
+
+    def coordinate_task(self, t: ET.Element) -> IKCoordinateTask:
+        kind = (self.text(t, "value_type") or "default_value").lower()
+        if kind not in VALUE_TYPES:
+            raise self.fail(
+                t, f"<value_type> is {kind!r}; expected one of {', '.join(VALUE_TYPES)}"
+            )
+        value = self.number(t, "value", 0.0)
+        if not math.isfinite(value):
+            raise self.fail(t, f"<value> is {value}; expected a finite number")
+        return IKCoordinateTask(
+            t.get("name", ""), self.flag(t, "apply", True), self.weight(t), kind, value
+        )
+
+    def read(self, tool: ET.Element) -> IKSetup:
+        markers, coordinates = [], []
+        objects = tool.find("IKTaskSet/objects")
+        for t in list(objects) if objects is not None else []:
+            if t.tag == "IKMarkerTask":
+                markers.append(self.marker_task(t))
+            elif t.tag == "IKCoordinateTask":
+                coordinates.append(self.coordinate_task(t))
+            else:
+                raise self.fail(t, "unknown task type; expected IKMarkerTask or IKCoordinateTask")
+        for tasks in (markers, coordinates):
+            names = [t.name for t in tasks]
+            twice = sorted({n for n in names if names.count(n) > 1})
+            if twice or "" in names:
+                what = (
+                    f"tasks named {', '.join(twice)} appear twice" if twice else "a nameless task"
+                )
+                raise self.fail(
+                    tool.find("IKTaskSet"), f"{what}; each task names one marker or coordinate"
+                )
+        return IKSetup(
+            source=str(self.path),
+            name=tool.get("name", ""),
+            model_file=self.file(tool, "model_file"),
+            marker_file=self.file(tool, "marker_file"),
+            coordinate_file=self.file(tool, "coordinate_file"),
+            results_directory=self.file(tool, "results_directory") or self.folder,
+            output_motion_file=self.file(tool, "output_motion_file"),
+            time_range=self.time_range(tool),
+            accuracy=self.accuracy(tool),
+            constraint_weight=self.number(tool, "constraint_weight", math.inf),
+            report_errors=self.flag(tool, "report_errors", True),
+            report_marker_locations=self.flag(tool, "report_marker_locations", False),
+            marker_tasks=tuple(markers),
+            coordinate_tasks=tuple(coordinates),
+        )
+
+    def time_range(self, tool: ET.Element) -> tuple[float, float]:
+        text = self.text(tool, "time_range")
+        if not text:
+            return (-math.inf, math.inf)
+        try:
+            values = [float(v) for v in text.split()]
+        except ValueError:
+            values = []
+        if len(values) != 2 or math.isnan(values[0]) or math.isnan(values[1]):
+            raise self.fail(
+                tool, f"<time_range> is {text!r}; expected two numbers, start and end [s]"
+            )
+        if values[1] < values[0]:
+            raise self.fail(
+                tool, f"<time_range> ends ({values[1]} s) before it starts ({values[0]} s)"
+            )
+        return (values[0], values[1])
+
+    def accuracy(self, tool: ET.Element) -> float:
+        a = self.number(tool, "accuracy", 1e-5)
+        if not (a > 0 and math.isfinite(a)):
+            raise self.fail(tool, f"<accuracy> is {a}; expected a finite number > 0")
+        return a
+
+
+def read_ik_setup(path: str | os.PathLike[str]) -> IKSetup:
+    """Read an OpenSim inverse kinematics setup file.
+
+    Args:
+        path: The XML file (``<OpenSimDocument><InverseKinematicsTool>``, or
+            a bare ``<InverseKinematicsTool>``).
+
+    Returns:
+        The :class:`IKSetup`, paths resolved against the file's folder.
+
+    Raises:
+        DataFileError: Missing or malformed file, no InverseKinematicsTool,
+            a value that is not what OpenSim accepts (weight < 0, unknown
+            value_type, time_range not two numbers), a task named twice.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataFileError(str(p), "file not found (expected an OpenSim IK setup .xml)")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as e:
+        raise DataFileError(str(p), f"malformed XML ({e})") from None
+    except OSError as e:
+        raise DataFileError(str(p), f"cannot be read ({e.strerror})") from None
+    tool = root if root.tag == "InverseKinematicsTool" else root.find("InverseKinematicsTool")
+    if tool is None:
+        raise DataFileError(
+            str(p), f"<{root.tag}> holds no <InverseKinematicsTool>; not an IK setup file"
+        )
+    return _Reader(p).read(tool)
