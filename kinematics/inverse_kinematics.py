@@ -95,8 +95,10 @@ TIME_TOLERANCE = 1e-6
 #: Iteration caps (per frame, per pass).
 MAX_ITERATIONS = 200
 _MAX_DAMPING = 1e12
-# Relative rounding error of f, within which a step counts as no worse.
+# Relative rounding error of f, within which a step counts as no worse, and
+# the relative size below which a step no longer changes x.
 _ROUNDING = 1e-13
+_STEP_ROUNDING = 4e-16
 # Where IPOPT starts its barrier (mu_init) and how it lowers it
 # (mu <- min(0.2 mu, mu^1.5)), and how far it pushes a start inside its
 # bounds (bound_push, bound_frac): IPOPT's defaults.
@@ -220,21 +222,8 @@ def inverse_kinematics(
     if setup is not None and not isinstance(setup, IKSetup):
         setup = read_ik_setup(setup)
     setup = setup or IKSetup()
-    frames = _frames(markers, setup, t0, t1)
-    layout = _layout(model, setup)
-    skel = Skeleton.from_model(model)
-    names, weights = _markers_in_use(model, markers, setup)
-    tasks = _coordinate_tasks(model, setup, layout, markers.times[frames])
-    _check_determined(markers, setup, names, tasks, layout)
-    observed = np.stack([markers.marker(n) for n in names], axis=1)[frames]
-    problem = _Problem(
-        layout,
-        _MarkerKinematics.build(skel, model, names),
-        CouplingTable.from_skeleton(skel),
-        observed,
-        _marker_scales(weights, observed),
-        *tasks,
-    )
+    problem, frames = _problem(model, markers, setup, t0, t1)
+    layout, skel, names = problem.layout, problem.kin.skeleton, problem.names
     x, iterations = _track(problem, tolerance * TRACK_TOLERANCE_FACTOR, progress)
     x, gradient, more, converged = _solve(problem.evaluator(exact=True), x, layout, tolerance)
     if not converged.all():
@@ -254,7 +243,7 @@ def inverse_kinematics(
         q=q,
         marker_names=names,
         model_markers=p,
-        measured_markers=observed,
+        measured_markers=problem.observed,
         objective=0.5 * np.einsum("ij,ij->i", r, r),
         gradient=gradient,
         iterations=iterations + more,
@@ -462,6 +451,7 @@ class _Problem:
         layout: x -> q.
         kin: Marker kinematics.
         table: Joint functions for the tracking pass.
+        names: The markers in use.
         observed: (n, m, 3) measured markers [m], NaN where missing.
         scale: (n, m) sqrt(w_i / sum w) of the markers observed in each
             frame, 0 for the others.
@@ -473,6 +463,7 @@ class _Problem:
     layout: _Layout
     kin: _MarkerKinematics
     table: CouplingTable
+    names: tuple[str, ...]
     observed: np.ndarray
     scale: np.ndarray
     task_index: np.ndarray
@@ -546,6 +537,30 @@ class _Problem:
 
 
 # ---- from the inputs to the problem ----------------------------------------------------
+
+
+def _problem(
+    model: Model, markers: MarkerTrajectories, setup: IKSetup, t0, t1
+) -> tuple[_Problem, np.ndarray]:
+    """The problem of the frames within the time range, and their indices
+    in `markers`; checks the inputs."""
+    frames = _frames(markers, setup, t0, t1)
+    layout = _layout(model, setup)
+    skel = Skeleton.from_model(model)
+    names, weights = _markers_in_use(model, markers, setup)
+    tasks = _coordinate_tasks(model, setup, layout, markers.times[frames])
+    observed = np.stack([markers.marker(n) for n in names], axis=1)[frames]
+    _check_determined(markers, setup, names, weights, observed, frames, tasks[0].size, layout)
+    problem = _Problem(
+        layout,
+        _MarkerKinematics.build(skel, model, names),
+        CouplingTable.from_skeleton(skel),
+        names,
+        observed,
+        _marker_scales(weights, observed),
+        *tasks,
+    )
+    return problem, frames
 
 
 def _frames(markers: MarkerTrajectories, setup: IKSetup, t0, t1) -> np.ndarray:
@@ -657,15 +672,33 @@ def _coordinate_tasks(
     )
 
 
-def _check_determined(markers, setup, names, tasks, layout) -> None:
+def _check_determined(markers, setup, names, weights, observed, frames, n_tasks, layout) -> None:
+    """Refuse a problem whose markers cannot fix the free coordinates: in
+    use overall, and present (with weight > 0) in every frame."""
     n_free = layout.free.size
-    if not names or 3 * len(names) + tasks[0].size < n_free:
+
+    def listed(names) -> str:
+        return ", ".join(names[:6]) + (" ..." if len(names) > 6 else "") if names else "none"
+
+    if not names or 3 * len(names) + n_tasks < n_free:
         raise DataFileError(
             markers.source,
-            f"{len(names)} marker(s) in use ({', '.join(names) or 'none'}) and "
-            f"{tasks[0].size} coordinate task(s) cannot determine the model's {n_free} free "
-            f"coordinates; need 3 x markers + coordinate tasks >= {n_free} (check the marker "
-            f"names of {setup.source or 'the setup'}, the .trc and the model)",
+            f"{len(names)} marker(s) in use ({listed(names)}) and {n_tasks} coordinate task(s) "
+            f"cannot determine the model's {n_free} free coordinates (need 3 x markers + "
+            f"coordinate tasks >= {n_free}); check the marker names of "
+            f"{setup.source or 'the setup'}, the .trc and the model",
+        )
+    seen = ~np.isnan(observed).any(axis=2) & (weights > 0)
+    short = np.flatnonzero(3 * seen.sum(axis=1) + n_tasks < n_free)
+    if short.size:
+        t = short[0]
+        missing = [n for n, ok in zip(names, seen[t], strict=True) if not ok]
+        raise DataFileError(
+            markers.source,
+            f"at t = {markers.times[frames[t]]:g} s (and {short.size - 1} more frame(s)) only "
+            f"{seen[t].sum()} of the {len(names)} markers in use are present (missing or NaN: "
+            f"{listed(missing)}), too few for the model's {n_free} free coordinates; fill the "
+            "gaps or choose a time range without them",
         )
 
 
@@ -714,7 +747,8 @@ def _solve(evaluate, x0: np.ndarray, layout: _Layout, tol: float, newton: bool =
     the second-order term, and a row whose Newton step is not a descent
     direction or does not lower f goes on with Gauss-Newton (J^T J alone);
     otherwise Gauss-Newton throughout. Returns x, the projected gradients
-    (n,), the iterations (n,) and whether each row converged."""
+    (n,), the iterations (n,) and whether each row converged (reached `tol`,
+    or a step below the rounding of x)."""
     lower, upper = layout.lower, layout.upper
     x = np.clip(x0, lower, upper)
     n = x.shape[0]
@@ -725,6 +759,7 @@ def _solve(evaluate, x0: np.ndarray, layout: _Layout, tol: float, newton: bool =
     second = np.full(n, newton)
     iterations = np.zeros(n, dtype=int)
     live = np.ones(n, dtype=bool)
+    stalled = np.zeros(n, dtype=bool)
 
     def projected_gradient():
         g = (r[:, None, :] @ jac)[:, 0]
@@ -755,6 +790,12 @@ def _solve(evaluate, x0: np.ndarray, layout: _Layout, tol: float, newton: bool =
                 damping[rows[uphill]],
                 second[rows[uphill]],
             )
+        # A step below the rounding of x cannot improve f: the row is solved
+        # as far as floating point goes (very heavy coordinate tasks).
+        tiny = np.abs(step).max(axis=1) <= _STEP_ROUNDING * (1 + np.abs(x[rows]).max(axis=1))
+        if tiny.any():
+            stalled[rows[tiny]] = True
+            live[rows[tiny]] = False
         trial = np.clip(x[rows] + step, lower, upper)
         rt, jt, ht = evaluate(trial, rows, order)
         ft = 0.5 * np.einsum("ij,ij->i", rt, rt)
@@ -771,7 +812,7 @@ def _solve(evaluate, x0: np.ndarray, layout: _Layout, tol: float, newton: bool =
         damping[gauss] = np.maximum(damping[gauss] * 10, 1e-6)
         second[rej] = False
     gradient = projected_gradient()[2]
-    return x, gradient, iterations, gradient <= tol
+    return x, gradient, iterations, (gradient <= tol) | stalled
 
 
 def _damped_step(a, h2, g, held, damping, second) -> np.ndarray:
@@ -800,11 +841,12 @@ def _interior_start(evaluate, x: np.ndarray, lower: np.ndarray, upper: np.ndarra
     has_lo, has_hi = np.isfinite(lower), np.isfinite(upper)
     if not (has_lo.any() or has_hi.any()):
         return x, 0
-    width = np.where(has_lo & has_hi, upper - lower, np.inf)
-    push_lo = np.minimum(_BOUND_PUSH * np.maximum(1.0, np.abs(lower)), _BOUND_PUSH * width)
-    push_hi = np.minimum(_BOUND_PUSH * np.maximum(1.0, np.abs(upper)), _BOUND_PUSH * width)
-    x = np.where(has_lo, np.maximum(x, lower + push_lo), x)
-    x = np.where(has_hi, np.minimum(x, upper - push_hi), x)
+    lo, hi = np.where(has_lo, lower, 0.0), np.where(has_hi, upper, 0.0)
+    width = np.where(has_lo & has_hi, hi - lo, np.inf)
+    push_lo = np.minimum(_BOUND_PUSH * np.maximum(1.0, np.abs(lo)), _BOUND_PUSH * width)
+    push_hi = np.minimum(_BOUND_PUSH * np.maximum(1.0, np.abs(hi)), _BOUND_PUSH * width)
+    x = np.where(has_lo, np.maximum(x, lo + push_lo), x)
+    x = np.where(has_hi, np.minimum(x, hi - push_hi), x)
     frame = np.array([0])
 
     def barrier(x, mu, jacobian=True):
