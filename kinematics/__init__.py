@@ -5,13 +5,20 @@ Pinocchio.
   of model coordinates to its joints;
 - :mod:`~mrsolve.kinematics.muscle_paths`: l_MT, v_MT, moment arms;
 - :mod:`~mrsolve.kinematics.inverse_dynamics`: RNEA with external loads;
+- :mod:`~mrsolve.kinematics.inverse_kinematics`: marker inverse kinematics
+  as OpenSim's InverseKinematicsTool (setups in
+  :mod:`~mrsolve.kinematics.ik_setup`, files out in
+  :mod:`~mrsolve.kinematics.ik_output`);
 - :mod:`~mrsolve.kinematics.filtering`: OpenSim's ID coordinate filtering;
 - :mod:`~mrsolve.kinematics.storage`, :mod:`~mrsolve.kinematics.trc`,
   :mod:`~mrsolve.kinematics.external_loads`: the file formats;
 - :mod:`~mrsolve.kinematics.pipeline`: from files to results.
 """
 
+from .ik_output import write_ik_results
+from .ik_setup import IKSetup, read_ik_setup
 from .inverse_dynamics import AppliedLoad, applied_loads, inverse_dynamics
+from .inverse_kinematics import IKResult, inverse_kinematics
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry
 from .pipeline import (
     Motion,
@@ -25,6 +32,8 @@ from .storage import Table, read_table, write_sto
 
 __all__ = [
     "AppliedLoad",
+    "IKResult",
+    "IKSetup",
     "Motion",
     "PathGeometry",
     "Skeleton",
@@ -35,8 +44,11 @@ __all__ = [
     "geometry_tables",
     "inverse_dynamics",
     "inverse_dynamics_table",
+    "inverse_kinematics",
     "load_motion",
     "path_geometry",
+    "read_ik_setup",
     "read_table",
+    "write_ik_results",
     "write_sto",
 ]

@@ -15,8 +15,9 @@ table evaluates all of them in a few vectorized operations:
   exact for a cubic (a SimmSpline piece, a linear function); otherwise the
   error is below ``h^4 max|f''''| / 384`` in value and ``h^3 max|f''''| / 24``
   in slope, except in the cells holding a knot of a spline, where it is of
-  order ``h^3`` times the jump of f'''. A value outside the table is
-  evaluated exactly.
+  order ``h^3`` times the jump of f''' (on the Rajagopal knees: values to
+  4e-12, slopes to 3e-6, second derivatives to ~1). A value outside the
+  table is evaluated exactly.
 
 So it is an approximation, for the iterations of a solver whose results are
 then checked (and finished) with the exact

@@ -22,31 +22,37 @@ Per frame, over the free coordinates x, it minimizes Simbody's assembly goal
   (OpenSim enforces the constraints: x holds the independent coordinates
   only); bounds ``range`` on clamped independent coordinates.
 
-The gradient is analytic: Pinocchio's joint Jacobians, at each marker
-``dp/dq_pin = J_v - [p]x J_w`` over the joints that move it, chained through
-``dq_pin/dq`` (the joint functions, :mod:`mrsolve.kinematics.skeleton`) and
-``dq/dx`` (locks and couplers).
+The derivatives are analytic. Pinocchio's joint motions in ground give, at
+each marker, ``dp/dq_pin = v_j + w_j x p`` for the joints j that move it,
+chained through ``dq_pin/dq`` (the joint functions,
+:mod:`mrsolve.kinematics.skeleton`) and ``dq/dx`` (locks and couplers). The
+second-order part of the Hessian, ``sum_k r_k d^2 r_k/dx^2``, follows from
+``d(dp/dq_j)/dq_i = w_i x dp/dq_j`` for a joint i at or above j (see
+``_MarkerKinematics.second_order``) and the functions' second derivatives.
 
 How it is solved:
 
 1. **Tracking**, frame after frame, each warm-started from the previous
    frame's solution as OpenSim does. The first frame starts from the model's
-   default pose (OpenSim assembles it from there); with bounds, its
-   first iterations follow an interior (log-barrier) path as IPOPT, which
-   OpenSim then uses, does, so that it settles where OpenSim does rather
-   than on the first bound a full step hits. Each frame: projected
-   Gauss-Newton with Levenberg-Marquardt damping, joint functions from a
+   default pose (OpenSim assembles it from there); with bounds, its first
+   iterations follow an interior (log-barrier) path as IPOPT, which OpenSim
+   then uses, does, so that it settles where OpenSim does rather than on the
+   first bound a full step hits. Each frame: projected Gauss-Newton with
+   Levenberg-Marquardt damping, the joint functions from a
    :class:`~mrsolve.kinematics.coupling_table.CouplingTable`, down to
-   ``track_tolerance``.
-2. **Polish**, all frames at once with the exact joint functions: the same
-   iterations until the projected gradient of f is below ``tolerance``
+   ``TRACK_TOLERANCE_FACTOR`` times the tolerance.
+2. **Polish**, all frames at once with the exact joint functions: projected
+   Newton iterations (Gauss-Newton where the full Hessian does not give a
+   descent) until the projected gradient of f is below ``tolerance``
    (default :data:`GRADIENT_TOLERANCE`) in every frame.
 
 OpenSim stops at ``accuracy`` (1e-5) in its own measure, where f's gradient
-is still ~1e-5: coordinates that move few markers (pronation, arm rotation)
-are then degrees, up to tens of degrees, from the optimum, and its results
-change by as much between machines. Solved to 1e-10 this module agrees with
-OpenSim run with ``accuracy`` 1e-9 to ~1e-4 degrees.
+is still ~1e-5 [m^2/rad]: along directions of little curvature (the arms'
+rotation and pronation, ~1e-5 m^2/rad^2 in the Rajagopal walking trial)
+its coordinates are then degrees, up to tens of degrees, from the optimum,
+and change by as much between machines. Run with ``accuracy`` 1e-9,
+OpenSim agrees with this module to 2e-4 deg RMS, and to 0.016 deg where a
+coordinate sits on a bound (IPOPT's barrier keeps it inside).
 
 Marker errors are reported as OpenSim does: the squared distance of every
 marker in use (zero where the marker is missing), their sum, the RMS over
@@ -83,8 +89,8 @@ __all__ = [
 
 #: Largest projected gradient of f [m^2 per rad or m] at which a frame is
 #: solved. f is ~1e-4 m^2 and its gradient ~1e-2 at the start of a frame;
-#: at 1e-10 the coordinates are within ~1e-6 rad of the optimum even along
-#: the weakest directions, far below what any comparison resolves.
+#: the weakest curvature of the Rajagopal walking trial (arm rotation) is
+#: 1.6e-5 m^2/rad^2, so 1e-10 leaves < 1e-5 rad there, far less elsewhere.
 GRADIENT_TOLERANCE = 1e-10
 #: The tracking pass stops at this multiple of the tolerance; the polish,
 #: with exact joint functions, takes every frame the rest of the way.
@@ -131,7 +137,7 @@ class IKResult:
         objective: f at the solution, shape ``(n,)`` [m^2].
         gradient: Largest projected gradient of f at the solution, shape
             ``(n,)`` [m^2 per rad or m].
-        iterations: Gauss-Newton iterations per frame (both passes).
+        iterations: Iterations per frame (both passes).
         converged: Whether each frame reached the tolerance.
     """
 
