@@ -34,10 +34,14 @@ from ik_data import (
     write_setup,
     write_trc,
 )
-from mrsolve.kinematics import inverse_kinematics as ik
 from mrsolve.kinematics.coupling_table import CouplingTable
 from mrsolve.kinematics.ik_setup import IKSetup, read_ik_setup
-from mrsolve.kinematics.inverse_kinematics import GRADIENT_TOLERANCE, inverse_kinematics
+from mrsolve.kinematics.inverse_kinematics import (
+    GRADIENT_TOLERANCE,
+    _Problem,
+    _problem,
+    inverse_kinematics,
+)
 from mrsolve.kinematics.skeleton import Skeleton
 from mrsolve.kinematics.storage import read_table, write_sto
 from mrsolve.kinematics.trc import read_trc
@@ -83,8 +87,8 @@ def synthetic(leg, tmp_path_factory):
     return times, q, path
 
 
-def _problem(model, markers, setup=None, t0=None, t1=None):
-    return ik._problem(model, markers, setup or IKSetup(), t0, t1)[0]
+def _build(model, markers, setup=None, t0=None, t1=None):
+    return _problem(model, markers, setup or IKSetup(), t0, t1)[0]
 
 
 # ---- derivatives -----------------------------------------------------------------------
@@ -122,8 +126,8 @@ def test_derivatives_match_finite_differences(leg, synthetic):
     _, _, path = synthetic
     markers = read_trc(path)
     noisy = np.array(markers.positions) + np.random.default_rng(1).normal(0, 0.02, (51, 10, 3))
-    problem = _problem(leg, markers)
-    problem = ik._Problem(
+    problem = _build(leg, markers)
+    problem = _Problem(
         problem.layout,
         problem.kin,
         problem.table,
@@ -151,7 +155,7 @@ def test_coordinate_task_derivatives(leg, synthetic, tmp_path):
             ],
         )
     )
-    problem = _problem(leg, read_trc(path), setup)
+    problem = _build(leg, read_trc(path), setup)
     x = _random_x(problem, np.random.default_rng(2), 3)
     _check_derivatives(problem, x, np.array([0, 5, 50]))
 
@@ -398,7 +402,7 @@ def test_gait10dof18musc_matches_opensim_reference():
     assert np.abs(result.max_error - ref_errors.column("marker_error_max")).max() <= (
         GAIT_MARKER_MAX_TOL
     )
-    problem = _problem(model, read_trc(trc), read_ik_setup(setup))
+    problem = _build(model, read_trc(trc), read_ik_setup(setup))
     assert np.all(result.objective <= _objective(problem, model, ref) * (1 + OBJECTIVE_REL_TOL))
 
 
@@ -414,7 +418,7 @@ def test_rajagopal_against_the_shared_reference():
     result = inverse_kinematics(model, trc, setup)
     assert result.converged.all()
     np.testing.assert_allclose(result.times, ref.times, atol=1e-8)
-    problem = _problem(model, read_trc(trc), read_ik_setup(setup))
+    problem = _build(model, read_trc(trc), read_ik_setup(setup))
     assert np.all(result.objective <= _objective(problem, model, ref) * (1 + OBJECTIVE_REL_TOL))
     body = [c for c in model.coordinate_names if not c.startswith(ARMS)]
     _compare(result, ref, body, RAJAGOPAL_LOOSE_DEG_TOL, RAJAGOPAL_LOOSE_M_TOL)
