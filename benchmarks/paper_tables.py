@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.ocp.examples import example
 from mrsolve.ocp.problem import Bounds, build_problem
 from mrsolve.ocp.solver import SolverOptions, solve
@@ -71,23 +70,14 @@ def _rms(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bool) -> list[dict]:
-    ex = example(name)
-    motion = load_motion(ex.path("model"), ex.path("ik"))
-    problem = build_problem(
-        motion,
-        ex.coordinates,
-        ex.t0,
-        ex.t1,
-        loads=ex.path("loads"),
-        bounds=Bounds(activation=(a_min, 1.0)),
-    )
+    problem = build_problem(example(name).spec(bounds=Bounds(activation=(a_min, 1.0))))
     opts = SolverOptions(verbose=verbose)
     rows = []
     sols = {}
     for guess in ("hot", "arbitrary"):
         for f in formulations:
             started = time.perf_counter()
-            sol = solve(problem, formulation_number=f, guess=guess, options=opts)
+            sol = solve(problem, formulation=f, guess=guess, options=opts)
             cpu = time.perf_counter() - started
             row = {
                 "guess": guess,
@@ -100,9 +90,7 @@ def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bo
                 "max_reserve": float(np.abs(sol.reserves).max()),
             }
             if sol.converged and accuracy:
-                fine = solve(
-                    problem, formulation_number=f, guess=guess, intervals=200, options=opts
-                )
+                fine = solve(problem, formulation=f, guess=guess, intervals=200, options=opts)
                 fine_e = np.column_stack(
                     [
                         np.interp(sol.times, fine.times, fine.excitations[:, m])

@@ -394,6 +394,8 @@ class Muscle:
         wraps: The path's PathWraps, in the order they are applied.
         properties: Other numeric properties of the file (curve parameters,
             tendon strain, ...), by OpenSim property name.
+        ignore_tendon_compliance: OpenSim's property of that name: the
+            tendon is rigid (Millard2012EquilibriumMuscle, DeGrooteFregly2016Muscle).
     """
 
     name: str
@@ -408,6 +410,7 @@ class Muscle:
     path: tuple[PathPoint, ...]
     properties: dict[str, float] = field(default_factory=dict)
     wraps: tuple[PathWrap, ...] = ()
+    ignore_tendon_compliance: bool = False
 
 
 @dataclass(frozen=True, eq=False)

@@ -584,6 +584,9 @@ class _Reader:
                     path=path,
                     properties=props,
                     wraps=self.path_wraps(f, name, len(path), wrap_objects),
+                    ignore_tendon_compliance=(
+                        _text(f, "ignore_tendon_compliance").lower() == "true"
+                    ),
                 )
             )
         return tuple(muscles)

@@ -21,6 +21,7 @@ from mrsolve.kinematics.filtering import (
     prepare_table,
 )
 from mrsolve.kinematics.storage import read_table
+from mrsolve.models.exceptions import OptionError
 
 # Parity with OpenSim 4.6 on subject01_walk_IK.mot. Both sides compute the
 # same operations in double precision; the differences left are round-off
@@ -155,7 +156,7 @@ def test_disabled_filter_and_bad_cutoffs() -> None:
     np.testing.assert_array_equal(a.times, t)  # no padding, no resampling
     np.testing.assert_array_equal(a.evaluate(t), b.evaluate(t))
     for bad in (0.0, float("nan")):
-        with pytest.raises(ValueError, match="cutoff"):
+        with pytest.raises(OptionError, match="cutoff"):
             prepare_coordinates(t, y, bad)
 
 
@@ -202,8 +203,10 @@ def _storage_arrays(s: object) -> tuple[np.ndarray, np.ndarray]:
 
 @needs_data
 @pytest.mark.parametrize("cutoff", [6.0, -1.0])
+@pytest.mark.opensim
 def test_matches_opensim_id_preparation(cutoff: float) -> None:
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     osim.Logger.setLevelString("error")
     table = read_table(IK)
@@ -242,10 +245,12 @@ def test_matches_opensim_id_preparation(cutoff: float) -> None:
 
 
 @needs_data
+@pytest.mark.opensim
 def test_opensim_inverse_dynamics_with_these_kinematics_matches_reference() -> None:
     """End to end: OpenSim's InverseDynamicsSolver given our q, qdot, qddot
     at our frame times reproduces OpenSim's InverseDynamicsTool output."""
-    osim = pytest.importorskip("opensim")
+    import opensim as osim
+
     osim.Logger.removeFileSink()  # no opensim.log in the cwd or beside the data
     osim.Logger.setLevelString("error")
     folder = DATA / "gait10dof18musc"
