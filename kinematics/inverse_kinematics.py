@@ -505,30 +505,51 @@ class _Problem:
                     d2[:, k] = f.derivative(q[:, pin_coordinate[k]], 2)
             return conf.q, d1, d2
 
+        def pose(x, order):
+            """What the residuals need of the poses x, whatever the frames:
+            q, dq/dx, d q_pin / d q (first and second), the markers p and,
+            with order >= 1, the joint motions and dp/dx."""
+            q, dq = self.layout.coordinates(x)
+            qp, d1, d2 = joint_values(q, order)
+            poses = [self.kin.evaluate(row, order > 0) for row in qp]
+            p = np.array([pose[0] for pose in poses])
+            if not order:
+                return q, dq, d1, d2, p, None, None, None
+            motion = np.array([pose[1] for pose in poses])  # (n, 6, nv)
+            chain = dq[:, pin_coordinate]  # d q_driving / dx (n, nv, nx)
+            dpx = d1[:, :, None] * chain  # d q_pin / dx
+            return q, dq, d1, d2, p, motion, dpx, self.kin.jacobian(p, motion, dpx)
+
+        # The last pose of one frame is where the next frame starts: its
+        # kinematics are kept, only the measured markers change.
+        last: dict = {}
+
+        def kept_pose(x, order):
+            if x.shape[0] != 1:
+                return pose(x, order)
+            key = x.tobytes()
+            if last.get("key") != key or last["order"] < order:
+                last.update(key=key, order=order, pose=pose(x, order))
+            return last["pose"]
+
         def evaluate(x, frames, order=1):
             frames = np.arange(x.shape[0]) if frames is None else frames
             n, nx = x.shape
-            q, dq = self.layout.coordinates(x)
-            qp, d1, d2 = joint_values(q, order)
+            q, dq, d1, d2, p, motion, dpx, dp = kept_pose(x, order)
             s = self.scale[frames][:, :, None]
             ts = self.task_scale
             rc = ts * (q[:, self.task_index] - self.task_target[frames])
-            poses = [self.kin.evaluate(row, order > 0) for row in qp]
-            p = np.array([pose[0] for pose in poses])
             rm = s * (p - observed[frames])
             r = np.concatenate([rm.reshape(n, -1), rc], axis=1)
             if not order:
                 return r, None, None
-            motion = np.array([pose[1] for pose in poses])  # (n, 6, nv)
-            chain = dq[:, pin_coordinate]  # d q_driving / dx (n, nv, nx)
-            dpx = d1[:, :, None] * chain  # d q_pin / dx
-            jm = self.kin.jacobian(p, motion, dpx) * s[..., None]
             jc = ts[None, :, None] * dq[:, self.task_index, :]
-            jac = np.concatenate([jm.reshape(n, -1, nx), jc], axis=1)
+            jac = np.concatenate([(dp * s[..., None]).reshape(n, -1, nx), jc], axis=1)
             if order == 1:
                 return r, jac, None
             e = s * rm  # f = sum |rm|^2 / 2, so df/dp = s rm
             g_pin, h_pin = self.kin.second_order(p, motion, e)
+            chain = dq[:, pin_coordinate]
             h2 = dpx.transpose(0, 2, 1) @ h_pin @ dpx
             h2 += (chain.transpose(0, 2, 1) * (g_pin * d2)[:, None, :]) @ chain
             if self.layout.couplers:
