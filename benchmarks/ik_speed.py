@@ -22,8 +22,9 @@ motion and the errors; the model is loaded before), ``--opensim-repeats``
 times, median. Skipped with ``--no-opensim`` or when OpenSim is not
 installed.
 
-Printed per trial: frames, times [s], the ratio OpenSim / mrsolve (end to
-end), mrsolve's iterations per frame, and the largest differences of the two
+Printed per trial: frames, times [s], the ratios OpenSim / mrsolve (end to
+end; wall clock, and CPU time, which a loaded machine disturbs less),
+mrsolve's iterations per frame, and the largest differences of the two
 results (coordinates [deg, or mm for translations], marker RMS error [mm]):
 OpenSim stops at ``accuracy`` 1e-5, mrsolve at a projected gradient of 1e-10,
 so these are OpenSim's convergence errors, not mrsolve's.
@@ -147,6 +148,7 @@ def main() -> None:
                     for k in range(args.opensim_repeats)
                 ]
                 row["opensim"] = statistics.median(d["seconds"] for d in done)
+                row["opensim_cpu"] = statistics.median(d["cpu_seconds"] for d in done)
                 row["diff"] = differences(
                     result, Path(done[-1]["motion"]), Path(done[-1]["errors"])
                 )
@@ -158,7 +160,8 @@ def main() -> None:
                 pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
     print(
         f"{'trial':17s} {'frames':>6s} {'mrsolve [s]':>11s} {'(cpu)':>7s} {'(solve)':>8s} "
-        f"{'it/frame':>8s} {'OpenSim [s]':>11s} {'ratio':>6s}   max diff: deg, mm, RMS mm"
+        f"{'it/frame':>8s} {'OpenSim [s]':>11s} {'(cpu)':>7s} {'ratio':>6s} {'(cpu)':>6s}   "
+        "max diff: deg, mm, RMS mm"
     )
     for r in rows:
         line = (
@@ -168,7 +171,8 @@ def main() -> None:
         if "opensim" in r:
             deg, mm, rms = r["diff"]
             line += (
-                f" {r['opensim']:11.3f} {r['opensim'] / r['mrsolve']:6.1f}   "
+                f" {r['opensim']:11.3f} {r['opensim_cpu']:7.3f} {r['opensim'] / r['mrsolve']:6.1f}"
+                f" {r['opensim_cpu'] / r['cpu']:6.1f}   "
                 f"{deg:.4f}, {mm:.4f}, {rms:.4f}"
             )
         print(line)
