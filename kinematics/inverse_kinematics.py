@@ -487,8 +487,8 @@ class _Problem:
         pin_coordinate = np.empty(nv, dtype=int)
         pin_coordinate[skel.q_index] = skel.coordinate_index
         observed = np.nan_to_num(self.observed)  # missing markers have scale 0
-        curved_pin, curved_coordinate = self.table.tabled
-        curved = self.table.functions
+        # The non-linear joint functions (the table's), for their curvature.
+        curved_pin, curved = self.table.tabled[0], self.table.functions
         to_coordinates = np.zeros((nv, self.layout.fixed.size))  # d q_pin -> d q
         to_coordinates[np.arange(nv), pin_coordinate] = 1.0
 
