@@ -377,6 +377,7 @@ def format_sto(
     in_degrees: bool | None = None,
     time_format: str = ".8f",
     value_format: str = ".10g",
+    description: str = "",
 ) -> str:
     """The text :func:`write_sto` writes (see there for the arguments)."""
     times, labels, data, t_name, t_deg = _parts(table_or_parts)
@@ -389,7 +390,7 @@ def format_sto(
             raise ValueError(f"column label {lab!r} is empty or holds a tab or newline")
     out = [
         f"{name}\nversion=1\nnRows={len(times)}\nnColumns={len(labels) + 1}\n"
-        f"inDegrees={'yes' if in_degrees else 'no'}\n{_ENDHEADER}\n",
+        f"inDegrees={'yes' if in_degrees else 'no'}\n{description}{_ENDHEADER}\n",
         "time\t" + "\t".join(labels) + "\n",
     ]
     for t, row in zip(times.tolist(), data.tolist(), strict=True):
@@ -407,6 +408,7 @@ def sto_text(
     in_degrees: bool | None = None,
     time_format: str = ".8f",
     value_format: str = ".10g",
+    description: str = "",
 ) -> str:
     """The text of a storage file (as :func:`format_sto`), refusing data
     :func:`read_table` would refuse: NaN, times that do not strictly
@@ -425,6 +427,7 @@ def sto_text(
         in_degrees=in_degrees,
         time_format=time_format,
         value_format=value_format,
+        description=description,
     )
 
 
@@ -436,6 +439,7 @@ def write_sto(
     in_degrees: bool | None = None,
     time_format: str = ".8f",
     value_format: str = ".10g",
+    description: str = "",
 ) -> Path:
     """Write a storage file in OpenSim's ``.sto`` format, atomically.
 
@@ -448,6 +452,9 @@ def write_sto(
         time_format: :func:`format` spec of the time column (``.8f`` as in
             the reference files).
         value_format: :func:`format` spec of the values (``.10g``).
+        description: Text written as it is between the ``inDegrees`` line
+            and ``endheader`` (OpenSim's storage description; lines end
+            with newlines).
 
     Returns:
         The path written.
@@ -464,6 +471,7 @@ def write_sto(
         in_degrees=in_degrees,
         time_format=time_format,
         value_format=value_format,
+        description=description,
     )
     folder = p.parent if str(p.parent) else Path(".")
     if not folder.is_dir():
