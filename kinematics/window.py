@@ -8,6 +8,14 @@ coordinates as OpenSim's inverse dynamics does, and returns at those frames
 every muscle's l_MT and v_MT, the moment arms about the chosen coordinates,
 and the generalized forces of those coordinates, from inverse dynamics with
 the external loads or from an inverse dynamics file.
+
+With coordinate couplers (e.g. the patella's ``knee_angle_r_beta`` set by
+``knee_angle_r``) the chosen coordinates must be independent ones: their
+moment arms are those on the constraint manifold (``-(dl/dq_i + dl/dq_d
+dq_d/dq_i)``, as OpenSim's computeMomentArm), and their generalized force
+takes in the dependent coordinate's, ``tau_i + tau_d dq_d/dq_i`` (the
+virtual work of the coupled motion; OpenSim's inverse dynamics reports the
+two separately).
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ import numpy as np
 from mrsolve.models.exceptions import DataFileError, OptionError
 from scipy.interpolate import CubicSpline
 
+from .couplers import coupler_jacobian, independent_coordinates
 from .external_loads import read_external_loads
 from .filtering import cutoff_frequency
 from .inverse_dynamics import applied_loads, inverse_dynamics
@@ -79,11 +88,20 @@ def window_data(
             (:func:`~mrsolve.kinematics.filtering.cutoff_frequency`).
     """
     model = motion.model
+    free = independent_coordinates(model)
     for c in coordinates:
         try:
             model.coordinate(c)
         except KeyError as e:
             raise DataFileError(model.source, str(e.args[0])) from None
+        if c not in free:
+            (k,) = [k for k in model.couplers if k.dependent == c]
+            raise OptionError(
+                "coordinates",
+                c,
+                f"independent coordinates: {c} is set by a coupler from "
+                f"{', '.join(k.independent)}; balance that one",
+            )
     if pad_frames < 0:
         raise OptionError("pad", pad_frames, "a number of frames >= 0")
     cutoff = cutoff_frequency(cutoff_hz)
@@ -95,15 +113,27 @@ def window_data(
     _, evaluate = coordinate_splines(motion, cutoff)
     q, qd = evaluate(times, 0), evaluate(times, 1)
     geo = path_geometry(motion.skeleton, q, qd)
-    ci = [model.coordinate_names.index(c) for c in coordinates]
+    names = model.coordinate_names
+    ci = [names.index(c) for c in coordinates]
     if id_file is not None:
-        torque = _torques_from_file(motion, id_file, coordinates, times)
+        # The chosen coordinates' columns and those of the coordinates they drive.
+        needed = [*coordinates]
+        needed += [k.dependent for k in model.couplers if k.independent[0] in coordinates]
+        torque = np.zeros((times.size, len(names)))
+        torque[:, [names.index(c) for c in needed]] = _torques_from_file(
+            motion, id_file, needed, times
+        )
     else:
         qdd = evaluate(times, 2)
         external = ()
         if loads is not None:
             external = applied_loads(motion.skeleton, read_external_loads(loads), times, q)
-        torque = inverse_dynamics(motion.skeleton, q, qd, qdd, external)[:, ci]
+        torque = inverse_dynamics(motion.skeleton, q, qd, qdd, external)
+    if model.couplers:
+        onto_free = np.einsum("nc,nci->ni", torque, coupler_jacobian(model, q))
+        torque = onto_free[:, [free.index(c) for c in coordinates]]
+    else:
+        torque = torque[:, ci]
     return WindowData(
         times,
         model.muscle_names,

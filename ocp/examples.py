@@ -1,4 +1,5 @@
-"""The paper's two example problems on the shared walking trial.
+"""Example problems on the shared data: the paper's two models on their
+walking trial, the Rajagopal 2016 model on its walking trial, and arm26.
 
 Files are read from :func:`mrsolve.models.paths.data_dir` (``$MRSOLVE_DATA``).
 """
@@ -24,8 +25,10 @@ class Example:
     Attributes:
         name: Example name.
         folder: Folder under the data directory.
-        model, ik, loads: File names in that folder.
-        t0, t1: The gait cycle [s] (right heel strikes).
+        model, ik, loads: File names in that folder (loads None: no
+            external loads).
+        t0, t1: The window [s] (for gait: a right gait cycle, heel strike
+            to heel strike).
         coordinates: Coordinates whose inverse dynamics moments the muscles
             must produce.
     """
@@ -34,13 +37,14 @@ class Example:
     folder: str
     model: str
     ik: str
-    loads: str
+    loads: str | None
     t0: float
     t1: float
     coordinates: tuple[str, ...]
 
-    def path(self, which: str) -> Path:
-        return data_dir() / self.folder / getattr(self, which)
+    def path(self, which: str) -> Path | None:
+        name = getattr(self, which)
+        return None if name is None else data_dir() / self.folder / name
 
     def spec(self, **changes) -> ProblemSpec:
         """The example's problem (`changes`: other ProblemSpec fields)."""
@@ -54,6 +58,8 @@ class Example:
         }
         return ProblemSpec(**(fields | changes))
 
+
+RIGHT_LEG = ("hip_flexion_r", "hip_adduction_r", "hip_rotation_r", "knee_angle_r", "ankle_angle_r")
 
 EXAMPLES: dict[str, Example] = {
     "gait10dof18musc": Example(
@@ -75,6 +81,40 @@ EXAMPLES: dict[str, Example] = {
         0.618,
         1.853,
         ("hip_flexion_r", "hip_adduction_r", "hip_rotation_r", "knee_angle_r", "ankle_angle_r"),
+    ),
+    # Rajagopal et al. 2016 (wrap cylinders, patella couplers), OpenSim's
+    # scaled subject and IK of the walking trial: the right gait cycle.
+    "rajagopal2016": Example(
+        "rajagopal2016",
+        "rajagopal2016",
+        "subject_scaled_walk.osim",
+        "ik_walk.mot",
+        "grf_walk.xml",
+        0.268,
+        1.412,
+        RIGHT_LEG,
+    ),
+    # Both legs at once: solved as two independent blocks.
+    "rajagopal2016_both_legs": Example(
+        "rajagopal2016_both_legs",
+        "rajagopal2016",
+        "subject_scaled_walk.osim",
+        "ik_walk.mot",
+        "grf_walk.xml",
+        0.268,
+        1.412,
+        RIGHT_LEG + tuple(c.replace("_r", "_l") for c in RIGHT_LEG),
+    ),
+    # The arm's elbow flexion (cylinders and ellipsoids; no external loads).
+    "arm26": Example(
+        "arm26",
+        "arm26",
+        "arm26.osim",
+        "arm26_InverseKinematics.mot",
+        None,
+        0.0,
+        1.0,
+        ("r_shoulder_elev", "r_elbow_flex"),
     ),
 }
 

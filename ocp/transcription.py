@@ -63,6 +63,11 @@ class Transcription:
         """Index into the state grid of each mesh point (N + 1)."""
         raise NotImplementedError
 
+    def defect_state_index(self) -> np.ndarray:
+        """Index into the state grid of the point each block of defects
+        (nx each, in the order :meth:`defects` stacks them) belongs to."""
+        raise NotImplementedError
+
     def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
         """Defect constraints (= 0) from states x (nx, n_states) and state
         derivatives at the control points xdot (nx, n_controls); h [s]."""
@@ -131,6 +136,11 @@ class LegendreGaussRadau(Transcription):
     def mesh_state_index(self) -> np.ndarray:
         return np.arange(0, self.intervals * self.degree + 1, self.degree)
 
+    def defect_state_index(self) -> np.ndarray:
+        # Defect block j * N + k: interval k, collocation point j + 1.
+        j, k = np.divmod(np.arange(self.degree * self.intervals), self.intervals)
+        return 1 + k * self.degree + j
+
     def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
         c, _ = self._matrices()
         d, n = self.degree, self.intervals
@@ -185,6 +195,10 @@ class Trapezoidal(Transcription):
 
     def mesh_state_index(self) -> np.ndarray:
         return np.arange(self.intervals + 1)
+
+    def defect_state_index(self) -> np.ndarray:
+        # Defect k joins mesh points k and k + 1; it is reported at k + 1.
+        return np.arange(1, self.intervals + 1)
 
     def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
         return x[:, 1:] - x[:, :-1] - 0.5 * h * (xdot[:, 1:] + xdot[:, :-1])
