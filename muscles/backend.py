@@ -29,6 +29,7 @@ __all__ = [
     "arcsinh",
     "cos",
     "sin",
+    "where",
 ]
 
 #: A float, a ``numpy.ndarray`` or a CasADi ``SX``/``MX``/``DM``.
@@ -71,3 +72,12 @@ sinh = _dispatched("sinh", "sinh")
 arcsinh = _dispatched("arcsinh", "asinh")
 cos = _dispatched("cos", "cos")
 sin = _dispatched("sin", "sin")
+
+
+def where(condition: Value, x: Value, y: Value) -> Value:
+    """Elementwise `x` where `condition` holds, else `y`: ``casadi.if_else``
+    for CasADi values (the branch not taken does not reach the result, not
+    even as NaN), ``numpy.where`` otherwise."""
+    if is_casadi(condition, x, y):
+        return sys.modules["casadi"].if_else(condition, x, y)
+    return np.where(condition, x, y)

@@ -52,6 +52,7 @@ __all__ = [
     "f4",
     "rigid_tendon_kinematics",
     "rigid_tendon_forces",
+    "slack_tendon",
 ]
 
 #: s_F of eq. 14: dFT~/dt = s_F u_F [1/s].
@@ -59,6 +60,15 @@ TENDON_FORCE_SCALE = 10.0
 
 
 # --- Geometry (eqs. 5, 6, S15-S18, S22, S23) -------------------------------
+
+
+def slack_tendon(params: MuscleParameters, lMT: Value) -> Value:
+    """Whether the muscle-tendon unit is no longer than its tendon at zero
+    force, l_MT <= l_T^s f_t^-1(0) [m] (f_t^-1(0) = 1.0014 with the paper's
+    curve, 1 with OpenSim's): the tendon is slack whatever the fiber does,
+    and the muscle transmits no force (elementwise; bool for NumPy, 0/1 for
+    CasADi)."""
+    return as_value(lMT) <= params.l_Ts * tendon_force_length_inverse(0.0, params.curves)
 
 
 def _fiber_along_tendon(p: MuscleParameters, lM: Value) -> Value:

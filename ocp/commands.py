@@ -85,7 +85,9 @@ def _solve(a: argparse.Namespace) -> int:
     check_output_folder(out)
     spec = _spec(a)
     tr = make(a.transcription, a.intervals, a.degree)
-    options = _solver_options(a, verbose=not a.quiet, decompose=not a.whole)
+    options = _solver_options(
+        a, verbose=not a.quiet, decompose=not a.whole, infeasible=a.infeasible
+    )
     problem = build_problem(spec)
     _describe(problem)
     sol = solve(
@@ -286,6 +288,14 @@ def _solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transcription", default="lgr", choices=("lgr", "trapezoidal"))
     p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
     p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
+    p.add_argument(
+        "--infeasible",
+        default="relax",
+        choices=("error", "relax", "drop"),
+        help="bounds that cannot hold at some frame (checked before solving): relax (the "
+        "default) widens only those of the muscles concerned, with a warning; drop leaves "
+        "those muscles out, with a warning; error stops",
+    )
     p.add_argument(
         "--whole",
         action="store_true",

@@ -12,6 +12,15 @@ data), vectorised over the muscles:
 
 Path constraints: the moment balance of eq. 11 for every balanced
 coordinate, plus f3 or f4 = 0 in the implicit formulations.
+
+A muscle with a rigid tendon has only the activation state. Where a
+muscle-tendon unit is no longer than its tendon's slack length (l_MT <=
+l_T^s, known from the data), the tendon is slack whatever the fiber does:
+the muscle transmits no force there, in every formulation. Its contraction
+state then follows a benign law instead of the Hill equilibrium: formulation
+3 holds F~T = 0, formulation 4 holds the fiber still (u_v = 0), formulation
+1 relaxes F~T to 0 with the time constant :data:`SLACK_RELAXATION`, and
+formulation 2 holds the fiber still.
 """
 
 from __future__ import annotations
@@ -22,6 +31,7 @@ import casadi as ca
 import numpy as np
 from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import activation_derivative, equilibrium
+from mrsolve.muscles.backend import where
 
 from .layout import Stack
 from .problem import MuscleRedundancyProblem
@@ -36,6 +46,10 @@ __all__ = [
     "data_vector",
     "bounds",
 ]
+
+#: Time constant with which formulation 1's tendon force state relaxes to
+#: zero while the tendon is slack [s].
+SLACK_RELAXATION = 0.01
 
 #: Moment arms below this everywhere in the data are round-off of a muscle
 #: that does not span the coordinate (the geometry's are 0 or ~1e-16 m
@@ -170,8 +184,9 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
     if rigid.size:
         # F_T = a * active + passive, both known from l_MT and v_MT.
         r = rigid.tolist()
-        active, passive = equilibrium.rigid_tendon_forces(params.subset(r), lmt[r], vmt[r])
-        force[r] = a[r] * active + passive
+        pr = params.subset(r)
+        active, passive = equilibrium.rigid_tendon_forces(pr, lmt[r], vmt[r])
+        force[r] = where(equilibrium.slack_tendon(pr, lmt[r]), 0.0, a[r] * active + passive)
     compliant = xs.part(form.contraction_state).members if form.contraction_state in xs else ()
     sdot, path = ca.SX(0, 1), []
     if len(compliant):
@@ -197,29 +212,41 @@ def _contraction(problem, form, c, a, x, xs, extra, lmt, vmt):
     params = problem.muscles.subset(c)
     s = x[xs.rows(form.contraction_state)]
     lmt, vmt = lmt[c], vmt[c]
+    slack = equilibrium.slack_tendon(params, lmt)
     if form.contraction_state == "tendon_force":
         ft = s
         if form.implicit:
             scale = problem.tendon_force_scale
             residual = equilibrium.f3(params, a, ft, extra, lmt, vmt, scale, normalized=True)
-            return scale * extra, [residual], ft
-        return equilibrium.f1(params, a, ft, lmt, vmt), [], ft
-    ft = equilibrium.tendon_force_from_fiber_length(params, s, lmt)
+            return scale * extra, [where(slack, ft, residual)], ft
+        rate = equilibrium.f1(params, a, ft, lmt, vmt)
+        return where(slack, -ft / SLACK_RELAXATION, rate), [], where(slack, 0.0, ft)
+    ft = where(slack, 0.0, equilibrium.tendon_force_from_fiber_length(params, s, lmt))
     if form.implicit:
         residual = equilibrium.f4(params, a, s, extra, lmt, normalized=True)
-        return params.v_Mmax / params.l_M0 * extra, [residual], ft
-    return equilibrium.f2(params, a, s, lmt, vmt), [], ft
+        return params.v_Mmax / params.l_M0 * extra, [where(slack, extra, residual)], ft
+    return where(slack, 0.0, equilibrium.f2(params, a, s, lmt, vmt)), [], ft
 
 
 def bounds(problem: MuscleRedundancyProblem, form: Formulation):
     """((x_lo, x_hi), (u_lo, u_hi)) per instant, by part name: the
-    problem's :class:`~mrsolve.ocp.problem.Bounds` field of the same name."""
+    problem's :class:`~mrsolve.ocp.problem.Bounds` field of the same name,
+    or a muscle's own (``problem.muscle_bounds``)."""
     xs, us, _ = form.stacks(problem)
     b = problem.bounds
+    own = problem.muscle_bounds or {}
+    names = problem.muscles.names
 
     def per_instant(stack: Stack):
         lo = stack.fill({n: getattr(b, n)[0] for n in stack.names}, 1)[:, 0]
         hi = stack.fill({n: getattr(b, n)[1] for n in stack.names}, 1)[:, 0]
+        start = 0
+        for part in stack.parts:
+            if part.kind == "muscle":
+                for row, member in enumerate(part.members):
+                    if part.name in own.get(names[member], {}):
+                        lo[start + row], hi[start + row] = own[names[member]][part.name]
+            start += part.size
         return lo, hi
 
     return per_instant(xs), per_instant(us)

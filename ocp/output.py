@@ -164,6 +164,7 @@ def solution_summary(sol: Solution) -> dict:
             for b in sol.blocks
         ],
         "max_abs_reserve": float(np.abs(sol.reserves).max()) if sol.times.size else 0.0,
+        "feasibility": None if sol.feasibility is None else sol.feasibility.to_json(),
         "rigid_tendon_muscles": [
             sol.problem.muscles.names[i] for i in np.flatnonzero(sol.problem.muscles.rigid_tendon)
         ],

@@ -274,6 +274,9 @@ class MuscleRedundancyProblem:
         spec: What it was built from (None for a problem made in code).
         solved: (start, end) of the solved window [s] within the data
             (None: the data's first and last frame).
+        muscle_bounds: Bounds of single muscles that replace `bounds`':
+            {muscle: {part: (min, max)}} (e.g. widened where the problem
+            could not be feasible, :mod:`mrsolve.ocp.feasibility`).
     """
 
     muscles: MuscleParameters
@@ -287,6 +290,7 @@ class MuscleRedundancyProblem:
     bounds: Bounds = field(default_factory=Bounds)
     spec: ProblemSpec | None = None
     solved: tuple[float, float] | None = None
+    muscle_bounds: dict | None = None
 
     @property
     def n_muscles(self) -> int:

@@ -54,6 +54,8 @@ class Solution:
             start`` for a given NLP vector), for the summary.
         blocks: When the independent blocks were solved one after the
             other: each block's run.
+        feasibility: What the check before solving found and did
+            (:class:`~mrsolve.ocp.feasibility.Feasibility`), or None.
     """
 
     transcribed: object
@@ -67,6 +69,7 @@ class Solution:
     solve_seconds: float
     guess: str | None = None
     blocks: tuple[BlockResult, ...] = ()
+    feasibility: object | None = None
 
     @property
     def converged(self) -> bool:
@@ -135,7 +138,9 @@ class Solution:
         """(n, M) normalized tendon forces F_T / F_M^0 and (n, M) normalized
         fiber lengths l_M / l_M^0 at the mesh points: of the compliant
         muscles from their contraction state and the Hill equilibrium, of
-        the rigid ones from l_MT, v_MT and the activation."""
+        the rigid ones from l_MT, v_MT and the activation. Where a tendon is
+        slack (l_MT <= l_T^s f_t^-1(0)) the force is 0 and the fiber length the
+        pennation width (no length along the tendon)."""
         _, si, _ = self._mesh()
         params, form = self.problem.muscles, self.transcribed.form
         data = self._data()
@@ -158,6 +163,9 @@ class Solution:
             active, passive = equilibrium.rigid_tendon_forces(pr, lmt, vmt)
             force[:, r] = (self.activations[:, r] * active + passive) / pr.F_M0
             fiber[:, r] = equilibrium.rigid_tendon_kinematics(pr, lmt, vmt)[0]
+        slack = equilibrium.slack_tendon(params, data.length)
+        force[slack] = 0.0
+        fiber = np.where(slack, params.fiber_width / params.l_M0, fiber)
         return force, fiber
 
     @property

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -23,6 +24,7 @@ from mrsolve.models.exceptions import OptionError
 
 from .blocks import blocks, subproblem
 from .derivatives import assemble, compiled, point_derivatives
+from .feasibility import MODES, prepare
 from .formulations import Formulation
 from .formulations import formulation as formulation_by_number
 from .guess import GUESSES, initial_guess
@@ -103,6 +105,10 @@ class SolverOptions:
         warm_start: Start from given multipliers as well as the primal
             point, with the barrier parameter at the tolerance (for re-solves
             of a nearby problem from its optimum).
+        infeasible: What to do with bounds that cannot hold at all
+            (:mod:`mrsolve.ocp.feasibility`): ``relax`` (widen only those,
+            with a warning), ``drop`` (leave those muscles out, with a
+            warning) or ``error`` (stop before solving).
         extra: More IPOPT options by name.
     """
 
@@ -118,6 +124,7 @@ class SolverOptions:
     decompose: bool = True
     mumps_scaling: str = "auto"
     warm_start: bool = False
+    infeasible: str = "relax"
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -131,6 +138,8 @@ class SolverOptions:
             raise OptionError("mumps_scaling", self.mumps_scaling, "auto, on or off")
         if int(self.threads) != self.threads or self.threads < 1:
             raise OptionError("threads", self.threads, "an integer >= 1")
+        if self.infeasible not in MODES:
+            raise OptionError("infeasible", self.infeasible, " or ".join(MODES))
         if not linear_solver_available(self.linear_solver):
             usable = [s for s in ("mumps", "spral", "ma27", "ma57") if linear_solver_available(s)]
             raise OptionError(
@@ -334,6 +343,10 @@ def solve(
     if isinstance(guess, str) and guess not in GUESSES:
         raise OptionError("guess", guess, " or ".join(GUESSES))
     started = time.perf_counter()
+    problem, feasibility = prepare(problem, form, options.infeasible)
+    for f in feasibility.findings:
+        what = "widened" if feasibility.mode == "relax" else "muscle left out"
+        warnings.warn(f"{f.describe()}; {what}", stacklevel=2)
     t = transcribe(problem, form, tr, free_start=fixed_initial_state is None)
     name = guess if isinstance(guess, str) else "warm start"
     w0 = guess if isinstance(guess, np.ndarray) else initial_guess(t, guess)
@@ -344,8 +357,10 @@ def solve(
     parts = blocks(problem) if options.decompose else ()
     build = time.perf_counter() - started
     if len(parts) <= 1:
-        return Solver(t, options, w0).run(w0, lbx=lbx, ubx=ubx, guess=name, build_seconds=build)
-    return _solve_blocks(t, parts, options, w0, lbx, ubx, name, build)
+        sol = Solver(t, options, w0).run(w0, lbx=lbx, ubx=ubx, guess=name, build_seconds=build)
+    else:
+        sol = _solve_blocks(t, parts, options, w0, lbx, ubx, name, build)
+    return replace(sol, feasibility=feasibility)
 
 
 def _solve_blocks(t, parts, options, w0, lbx, ubx, name, build) -> Solution:

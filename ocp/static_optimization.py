@@ -96,7 +96,10 @@ def static_optimization(
         if n > 1:
             vmt = vmt - params.l_Ts * np.gradient(lt, t, axis=0)
     active, passive = equilibrium.rigid_tendon_forces(params, lmt, vmt)
-    active, passive = np.asarray(active), np.asarray(passive)  # (n, M) [N]
+    # A slack tendon transmits nothing (l_MT <= l_T^s f_t^-1(0)).
+    slack = equilibrium.slack_tendon(params, lmt)
+    active = np.where(slack, 0.0, np.asarray(active))  # (n, M) [N]
+    passive = np.where(slack, 0.0, np.asarray(passive))
     lo, hi = activation_bounds or problem.bounds.activation
     a_lo, a_hi = np.full((n, m), float(lo)), np.full((n, m), float(hi))
     if tendon_force_bounds is not None:
