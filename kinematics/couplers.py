@@ -31,12 +31,14 @@ def independent_coordinates(model: Model) -> tuple[str, ...]:
     return tuple(c for c in model.coordinate_names if c not in dependent)
 
 
-def dependent_values(model: Model, q: np.ndarray) -> np.ndarray:
-    """`q` (n, n_coord) with every dependent coordinate set from its
-    independent one [rad or m] (a copy)."""
+def dependent_values(model: Model, q: np.ndarray, only: set[str] | None = None) -> np.ndarray:
+    """`q` (n, n_coord) with every dependent coordinate (or those named in
+    `only`) set from its independent one [rad or m] (a copy)."""
     q = np.array(q, dtype=float, ndmin=2)
     names = model.coordinate_names
     for k in model.couplers:
+        if only is not None and k.dependent not in only:
+            continue
         x = q[:, names.index(k.independent[0])]
         q[:, names.index(k.dependent)] = k.scale_factor * k.function.value(x)
     return q

@@ -1,9 +1,12 @@
 """Model coordinates from a motion file (IK `.mot`), as OpenSim sets them.
 
-Rotational columns of a file in degrees are converted to radians; a
-coordinate the file does not name keeps its default value; a locked
-coordinate stays at its default value; a clamped coordinate is clipped to
-its range.
+Rotational columns of a file in degrees are converted to radians (only
+those: OpenSim leaves translational and Coupled ones, such as the patella's
+``knee_angle_r_beta``, as they are, and its IK writes them in radians); a
+coordinate the file does not name keeps its default value, unless a
+coordinate coupler sets it from its independent coordinate (as OpenSim's
+assembly of the pose does); a locked coordinate stays at its default value;
+a clamped coordinate is clipped to its range.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import numpy as np
 from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.model import Model
 
+from .couplers import dependent_values
 from .storage import Table
 
 __all__ = ["coordinate_values", "check_motion"]
@@ -65,4 +69,5 @@ def coordinate_values(model: Model, table: Table, *, respect_locks: bool = True)
         elif respect_locks and c.clamped:
             v = np.clip(v, *c.range)
         q[:, k] = v
-    return q
+    missing = {k.dependent for k in model.couplers} - set(table.labels)
+    return dependent_values(model, q, only=missing) if missing else q
