@@ -256,3 +256,51 @@ def test_inverse_dynamics(case: Case):
     )
     assert rms.max() <= ID_RMS_TOL
     assert peak.max() <= ID_MAX_TOL
+
+
+# Analytic moment arms against central differences of mrsolve's own lengths
+# at every FD_EVERY-th reference frame [rad, m], as test_moment_arms.py.
+FD_STEP = 1e-6
+FD_TOL = 1e-8
+FD_EVERY = 8
+
+
+def test_moment_arms_match_finite_differences_of_own_lengths(case: Case):
+    from mrsolve.kinematics.couplers import dependent_values
+    from mrsolve.kinematics.muscle_paths import path_geometry
+
+    model, skel = case.motion.model, case.motion.skeleton
+    idx = case.motion.window(case.ref_lengths.times[0], case.ref_lengths.times[-1])
+    q = case.motion.q[idx][case.frames[::FD_EVERY]]
+    n, nc = q.shape
+    dependent = {k.dependent for k in model.couplers}
+    free = [c for c in range(nc) if model.coordinate_names[c] not in dependent]
+    steps = FD_STEP * np.eye(nc)[free]
+    plus = dependent_values(model, (q[:, None] + steps).reshape(-1, nc))
+    minus = dependent_values(model, (q[:, None] - steps).reshape(-1, nc))
+    geo = path_geometry(skel, np.concatenate([q, plus, minus]), muscles=case.muscles)
+    m = n * len(free)
+    lp = geo.length[n : n + m].reshape(n, len(free), -1)
+    lm = geo.length[n + m :].reshape(n, len(free), -1)
+    fd = -(lp - lm) / (2 * FD_STEP)  # (n, free, muscles)
+    analytic = geo.moment_arm[:n][:, :, free].transpose(0, 2, 1)
+    # Leave out pairs whose wraps change state between q - h and q + h.
+    keep = np.ones_like(fd, dtype=bool)
+    for j, name in enumerate(case.muscles):
+        st = geo.wrap_states.get(name)
+        if st is None:
+            continue
+        a = st.wraps[n : n + m].reshape(n, len(free), -1)
+        b = st.wraps[n + m :].reshape(n, len(free), -1)
+        sa = st.segment[n : n + m].reshape(n, len(free), -1)
+        sb = st.segment[n + m :].reshape(n, len(free), -1)
+        keep[:, :, j] = ((a == b) & (sa == sb)).all(axis=2)
+    err = np.where(keep, np.abs(analytic - fd), 0.0)
+    k, c, j = np.unravel_index(err.argmax(), err.shape)
+    print(
+        f"\n{case.name} analytic vs FD of own lengths: max {err.max():.3g} m "
+        f"({case.muscles[j]} about {model.coordinate_names[free[c]]}), "
+        f"{(~keep).sum()} of {keep.size} next to a switch left out"
+    )
+    assert keep.mean() > 0.99
+    assert err.max() <= FD_TOL
