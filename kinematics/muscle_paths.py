@@ -290,19 +290,22 @@ def path_geometry(
     sel = model.muscles if muscles is None else tuple(model.muscle(m) for m in muscles)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q)
     n, nc, nm = q.shape[0], skel.n_coordinates, len(sel)
-    length = np.zeros((n, nm))
-    dldq = np.zeros((n, nm, nc))
     plain = [k for k, m in enumerate(sel) if not m.wraps]
+    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    plain_length = np.zeros((n, len(plain)))
+    plain_dldq = np.zeros((n, len(plain), nc))
     if plain:
         table = _path_table(skel, [sel[k] for k in plain])
-        plain_length = np.zeros((n, len(plain)))
-        plain_dldq = np.zeros((n, len(plain), nc))
         for t0 in range(0, n, _CHUNK_FRAMES):
             frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
             _path_chunk(table, fk, q, frames, len(plain), plain_length[frames], plain_dldq[frames])
+    if wrapped:
+        length = np.zeros((n, nm))
+        dldq = np.zeros((n, nm, nc))
         length[:, plain] = plain_length
         dldq[:, plain] = plain_dldq
-    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    else:
+        length, dldq = plain_length, plain_dldq
     states = {}
     if wrapped:
         found = _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq)

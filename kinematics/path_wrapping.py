@@ -405,12 +405,14 @@ class _Path:
             self.length[g.rows] = _path_length(self.rows, g, self.objects)
         length = self.length.reshape(self.n, self.per_frame)
         derivative = np.imag(length) / COMPLEX_STEP if self.has_directions else None
-        first = np.arange(self.n) * self.per_frame
-        final = {int(r): g for g in groups for r in g.rows}
-        states = _states(self.rows, [final[int(r)] for r in first], first, self.nk)
+        states = _states(self.rows, groups, self.per_frame, self.n, self.nk)
         drawn = None
         if self.keep_source:
-            drawn = [_polyline(self.rows, final[int(r)], int(r)) for r in first]
+            final = {int(r): g for g in groups for r in g.rows}
+            drawn = [
+                _polyline(self.rows, final[r], r)
+                for r in range(0, self.n * self.per_frame, self.per_frame)
+            ]
         return MuscleWrapping(np.real(length[:, 0]), derivative, states, drawn)
 
 
@@ -593,18 +595,22 @@ def _turn(out: WrapRows, flat: np.ndarray) -> np.ndarray:
     return np.cross(np.real(out.r1[flat]), np.real(out.r2[flat]))
 
 
-def _states(rows: _Rows, groups: list[_Group], first: np.ndarray, nk: int) -> WrapStates:
-    n = first.size
+def _states(rows: _Rows, groups: list[_Group], per_frame: int, n: int, nk: int) -> WrapStates:
+    """What each wrap did at each of the n frames (from each frame's first row)."""
     wraps = np.zeros((n, nk), dtype=bool)
     segment = np.full((n, nk), -1)
     turn = np.zeros((n, nk, 3))
-    for t, (r, g) in enumerate(zip(first, groups, strict=True)):
+    for g in groups:
+        first = g.rows[g.rows % per_frame == 0]
+        t = first // per_frame
         for k in range(nk):
             if _tangent(k, 1) in g.structure:
-                wraps[t, k] = True
                 at = g.structure.index(_tangent(k, 1))
+                wraps[t, k] = True
                 segment[t, k] = max(e for e in g.structure[:at] if e >= 0)
-                turn[t, k] = np.real(rows.rot[r, k]) @ rows.turn[r, k]
+                turn[t, k] = np.einsum(
+                    "rij,rj->ri", np.real(rows.rot[first, k]), rows.turn[first, k]
+                )
     return WrapStates(wraps, segment, turn)
 
 

@@ -116,22 +116,10 @@ def cylinder_rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -
 
 def _rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -> WrapRows:
     n = p1.shape[0]
-    dtype = np.result_type(p1, p2, float)
-    r = radius[:, None]
     r2_ = radius**2
-    idx = np.arange(n)
     status = np.full(n, WRAPPED)
-    done = np.zeros(n, dtype=bool)
-
-    def finish(mask, code):
-        status[mask & ~done] = code
-        done[mask] = True
-
-    dn = np.broadcast_to(_DN, (n, 3))
-    p0 = np.broadcast_to(_P0, (n, 3))
     inside = (_dist2_to_axis(p1) < r2_) | (_dist2_to_axis(p2) < r2_)
-    finish(inside, INSIDE)
-
+    status[inside] = INSIDE
     half = 0.5 * length
     cyl_start = np.zeros((n, 3))
     cyl_end = np.zeros((n, 3))
@@ -140,8 +128,59 @@ def _rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -> WrapRo
     t12r = np.real(t12)
     crosses = (np.real(dot(near12 - near00, near12 - near00)) < r2_) & (t12r > 0.0) & (t12r < 1.0)
     constrained = wrap_sign != 0
-    finish(~constrained & ~crosses, NO_WRAP)
-    status[~constrained & crosses & ~done] = MANDATORY
+    status[~inside & ~constrained] = np.where(crosses, MANDATORY, NO_WRAP)[~inside & ~constrained]
+    # Most segments are settled here; the rest of the work is for the others.
+    live = np.flatnonzero(~inside & (constrained | crosses))
+    several = np.broadcast_to(several_wraps, (n,))
+    part = _tangent_rows(
+        p1[live],
+        p2[live],
+        radius[live],
+        half[live],
+        wrap_axis[live],
+        wrap_sign[live],
+        several[live],
+        status[live],
+        near12[live],
+        crosses[live],
+    )
+    status[live] = part[0]
+    dtype = np.result_type(p1, p2, float)
+    r1 = np.full((n, 3), np.nan, dtype=dtype)
+    r2 = np.full((n, 3), np.nan, dtype=dtype)
+    arc = np.zeros(n, dtype=dtype)
+    turn = np.zeros(n, dtype=dtype)
+    shift = np.zeros((n, 3), dtype=dtype)
+    r1[live], r2[live], arc[live], turn[live], shift[live] = part[1:]
+    return WrapRows(
+        status=status,
+        r1=r1,
+        r2=r2,
+        length=arc,
+        screw_axis=np.broadcast_to(_DN, (n, 3)),
+        screw_angle=turn,
+        screw_shift=shift,
+    )
+
+
+def _tangent_rows(p1, p2, radius, half, wrap_axis, wrap_sign, several, status, near12, crosses):
+    """Steps 2 (with a quadrant) to 7 for segments not settled by step 1 or 2:
+    their statuses, tangent points, arcs [m], screw angles [rad] and shifts
+    [m] (NaN and 0 where they turn out not to wrap)."""
+    n = p1.shape[0]
+    dtype = np.result_type(p1, p2, float)
+    r = radius[:, None]
+    idx = np.arange(n)
+    status = status.copy()
+    done = np.zeros(n, dtype=bool)
+
+    def finish(mask, code):
+        status[mask & ~done] = code
+        done[mask] = True
+
+    dn = np.broadcast_to(_DN, (n, 3))
+    p0 = np.broadcast_to(_P0, (n, 3))
+    constrained = wrap_sign != 0
 
     # Axis points closest to the ends, and each end's two tangent points in
     # the plane normal to the axis.
@@ -158,7 +197,7 @@ def _rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -> WrapRo
     long_wrap = np.zeros(n, dtype=bool)
 
     # -- with a quadrant
-    c = constrained & ~done
+    c = constrained.copy()
     either_active = (sign1 == wrap_sign) | (sign2 == wrap_sign)
     status[c & either_active & crosses] = MANDATORY
     maybe = c & either_active & ~crosses
@@ -187,7 +226,7 @@ def _rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -> WrapRo
     long_wrap |= c & (np.real(dot(sum_r, sum_musc)) < 0.0)
 
     # -- without a quadrant: the pair of candidates whose radii agree most
-    u = ~constrained & ~done
+    u = ~constrained
     units = [normalize_or_zero(v)[0] for v in (r1am, r1bm, r2am, r2bm)]
     d1, d2, d3, d4 = (np.real(dot(units[i], units[j])) for i, j in ((0, 2), (0, 3), (1, 2), (1, 3)))
     pick = np.where(
@@ -225,18 +264,16 @@ def _rows(p1, p2, radius, length, wrap_axis, wrap_sign, several_wraps) -> WrapRo
     finish(beyond, NO_WRAP)
 
     wrap = ~done
-    r1, r2, angle, axial = _helix(p1, p2, r1, r2, long_wrap, wrap, radius, several_wraps)
+    r1, r2, angle, axial = _helix(p1, p2, r1, r2, long_wrap, wrap, radius, several)
     arc = np.sqrt((radius * angle) ** 2 + axial**2)
-    nan = np.full(3, np.nan)
     keep = wrap[:, None]
-    return WrapRows(
-        status=status,
-        r1=np.where(keep, r1, nan),
-        r2=np.where(keep, r2, nan),
-        length=np.where(wrap, arc, 0.0),
-        screw_axis=np.broadcast_to(_DN, (n, 3)),
-        screw_angle=np.where(wrap, np.where(long_wrap, -angle, angle), 0.0),
-        screw_shift=np.where(keep, dn * axial[:, None], 0.0),
+    return (
+        status,
+        np.where(keep, r1, np.nan),
+        np.where(keep, r2, np.nan),
+        np.where(wrap, arc, 0.0),
+        np.where(wrap, np.where(long_wrap, -angle, angle), 0.0),
+        np.where(keep, dn * axial[:, None], 0.0),
     )
 
 
@@ -289,35 +326,40 @@ def _helix(p1, p2, r1, r2, long_wrap, rows, radius, several_wraps):
     rows = rows & np.broadcast_to(several_wraps, rows.shape)
     if not rows.any():
         return r1, r2, angle, axial
-    z1, z2 = r1[:, 2].copy(), r2[:, 2].copy()
-    turn = np.where(long_wrap, -angle, angle)  # signed angle the helix turns r1 by
-    flat = (radius * angle) ** 2
-    iterations = np.zeros(r1.shape[0], dtype=int)
-    todo = rows
-    while True:
+    # The rows still sliding, compacted as they finish.
+    k = np.flatnonzero(rows)
+    z1, z2 = r1[k, 2].copy(), r2[k, 2].copy()
+    x1, y1, x2, y2 = r1[k, 0], r1[k, 1], r2[k, 0], r2[k, 1]
+    pa, pb = p1[k], p2[k]
+    turn = np.where(long_wrap, -angle, angle)[k]  # signed angle the helix turns r1 by
+    flat = ((radius * angle) ** 2)[k]
+    iterations = 0
+    r1, r2 = r1.copy(), r2.copy()
+    while k.size:
         axial = z2 - z1
         steps = np.maximum((np.real(np.sqrt(flat + axial**2)) / SURFACE_STEP).astype(int), 1)
-        todo &= (steps >= 2) & (iterations < _MAX_ITERATIONS)
-        k = np.flatnonzero(todo)
-        if k.size == 0:
-            break
-        t = 1.0 / steps[k]
-        x1, y1 = r1[k, 0], r1[k, 1]
-        # The helix points at t and at 1 - t, the latter from the r1 just slid.
-        c, s = np.cos(turn[k] * t), np.sin(turn[k] * t)
-        w1 = (x1 * c - y1 * s, x1 * s + y1 * c, z1[k] + t * axial[k])
-        new1, moved1 = _slide_to_tangency(p1[k], x1, y1, z1[k], w1)
-        z1[k] = new1
-        c, s = np.cos(turn[k] * (1.0 - t)), np.sin(turn[k] * (1.0 - t))
-        w2 = (x1 * c - y1 * s, x1 * s + y1 * c, new1 + (1.0 - t) * axial[k])
-        new2, moved2 = _slide_to_tangency(p2[k], r2[k, 0], r2[k, 1], z2[k], w2)
-        z2[k] = new2
-        again = moved1 | moved2
-        iterations[k[again]] += 1
-        todo[k[~again]] = False
-    r1, r2 = r1.copy(), r2.copy()
-    r1[:, 2], r2[:, 2] = z1, z2
-    return r1, r2, angle, z2 - z1
+        live = steps >= 2
+        if iterations < _MAX_ITERATIONS:
+            t = 1.0 / steps
+            # The helix points at t and at 1 - t, the latter from the r1 just slid.
+            c, s = np.cos(turn * t), np.sin(turn * t)
+            w1 = (x1 * c - y1 * s, x1 * s + y1 * c, z1 + t * axial)
+            new1, moved1 = _slide_to_tangency(pa, x1, y1, z1, w1)
+            c, s = np.cos(turn * (1.0 - t)), np.sin(turn * (1.0 - t))
+            w2 = (x1 * c - y1 * s, x1 * s + y1 * c, new1 + (1.0 - t) * axial)
+            new2, moved2 = _slide_to_tangency(pb, x2, y2, z2, w2)
+            z1, z2 = np.where(live, new1, z1), np.where(live, new2, z2)
+            live &= moved1 | moved2
+        else:
+            live[:] = False
+        done = ~live
+        if done.any():
+            r1[k[done], 2], r2[k[done], 2] = z1[done], z2[done]
+            k = k[live]
+            z1, z2, x1, y1, x2, y2 = (a[live] for a in (z1, z2, x1, y1, x2, y2))
+            pa, pb, turn, flat = pa[live], pb[live], turn[live], flat[live]
+        iterations += 1
+    return r1, r2, angle, r2[:, 2] - r1[:, 2]
 
 
 def _helix_angle(r1, r2, long_wrap):
