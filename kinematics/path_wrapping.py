@@ -48,14 +48,14 @@ with one wrap.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from mrsolve.models.model import Muscle, WrapCylinder, WrapObject, WrapSphere
 
 from .wrap_cylinder import cylinder_rows
-from .wrap_math import COMPLEX_STEP, norm
-from .wrap_segment import STATUS_CODES, WrapRows, segment_caller
+from .wrap_math import COMPLEX_STEP, norm, rotate
+from .wrap_segment import DRAW_STEP, STATUS_CODES, WrapRows, segment_caller
 from .wrap_sphere import sphere_rows
 
 __all__ = [
@@ -151,7 +151,8 @@ class _Rows:
     turn: np.ndarray  # (R, K, 3) rotation vectors of the arcs, wrap frames [rad]
     seen: np.ndarray  # (R, K, 2, 3) tangent points in ground as first read [m]
     was_read: np.ndarray  # (R, K, 2) whether they were
-    source: list = field(default_factory=list)  # per wrap: (R,) (WrapRows, row) for drawing
+    screw: np.ndarray | None = None  # (R, K, 7) axis, angle, shift of each arc, for drawing
+    points: np.ndarray | None = None  # (R, K) surface points of types without a screw
     last_status: np.ndarray | None = None  # (R, K) per order slot, OpenSim's result[]
 
     def position(self, rows: np.ndarray, element: int) -> np.ndarray:
@@ -376,7 +377,7 @@ class _Path:
             rows.arc[rr, k] = out.length[flat]
             rows.turn[rr, k] = _turn(out, flat)
             if self.keep_source:
-                rows.source[k][rr] = [(out, int(f)) for f in flat]
+                _keep_drawing(rows, rr, k, out, flat)
             a = candidates[b] + 1
             new = structure[:a] + (_tangent(k, 1), _tangent(k, 2)) + structure[a:]
             out_groups.append(_Group(new, g.order, rr))
@@ -406,13 +407,7 @@ class _Path:
         length = self.length.reshape(self.n, self.per_frame)
         derivative = np.imag(length) / COMPLEX_STEP if self.has_directions else None
         states = _states(self.rows, groups, self.per_frame, self.n, self.nk)
-        drawn = None
-        if self.keep_source:
-            final = {int(r): g for g in groups for r in g.rows}
-            drawn = [
-                _polyline(self.rows, final[r], r)
-                for r in range(0, self.n * self.per_frame, self.per_frame)
-            ]
+        drawn = _polylines(self.rows, groups, self.per_frame, self.n) if self.keep_source else None
         return MuscleWrapping(np.real(length[:, 0]), derivative, states, drawn)
 
 
@@ -528,8 +523,7 @@ def _rows(x, wrap_rot, wrap_org, directions: Directions | None) -> _Rows:
         np.zeros((nrows, nk, 3)),
         np.full((nrows, nk, 2, 3), np.nan, dtype=dtype),
         np.zeros((nrows, nk, 2), dtype=bool),
-        [np.full(nrows, None, dtype=object) for _ in range(nk)],
-        np.zeros((nrows, nk), dtype=int),
+        last_status=np.zeros((nrows, nk), dtype=int),
     )
 
 
@@ -614,18 +608,56 @@ def _states(rows: _Rows, groups: list[_Group], per_frame: int, n: int, nk: int) 
     return WrapStates(wraps, segment, turn)
 
 
-def _polyline(rows: _Rows, g: _Group, r: int) -> np.ndarray:
-    """Row r's path in ground [m]: its points, each wrap's arc drawn."""
-    out = []
-    for e in g.structure:
-        if e >= 0:
-            out.append(np.real(rows.x[r, e])[None])
-        elif e == _tangent(_wrap_of(e), 1):
-            k = _wrap_of(e)
-            wrap_rows, i = rows.source[k][r]
-            pts = wrap_rows.surface_points(i)
-            out.append(pts @ np.real(rows.rot[r, k]).T + np.real(rows.org[r, k]))
-    return np.concatenate(out)
+def _keep_drawing(rows: _Rows, rr: np.ndarray, k: int, out: WrapRows, flat: np.ndarray) -> None:
+    """Remember how to draw the arcs of wrap k at rows rr (results `flat`)."""
+    if out.points is not None:
+        if rows.points is None:
+            rows.points = np.empty(rows.arc.shape, dtype=object)
+        rows.points[rr, k] = [out.points[f] for f in flat]
+        return
+    if rows.screw is None:
+        rows.screw = np.zeros((*rows.arc.shape, 7))
+    rows.screw[rr, k, :3] = np.real(out.screw_axis[flat])
+    rows.screw[rr, k, 3] = np.real(out.screw_angle[flat])
+    rows.screw[rr, k, 4:] = np.real(out.screw_shift[flat])
+
+
+def _polylines(rows: _Rows, groups: list[_Group], per_frame: int, n: int) -> list[np.ndarray]:
+    """Each frame's path in ground [m]: its points, each wrap's arc drawn
+    with points about DRAW_STEP apart (from the frame's first row)."""
+    out: list[np.ndarray | None] = [None] * n
+    for g in groups:
+        first = g.rows[g.rows % per_frame == 0]
+        pieces = []
+        for e in g.structure:
+            if e >= 0:
+                pieces.append([np.real(p)[None] for p in rows.x[first, e]])
+            elif e == _tangent(_wrap_of(e), 1):
+                pieces.append(_arcs(rows, first, _wrap_of(e)))
+        for i, r in enumerate(first):
+            out[r // per_frame] = np.concatenate([piece[i] for piece in pieces])
+    return out
+
+
+def _arcs(rows: _Rows, rr: np.ndarray, k: int) -> list[np.ndarray]:
+    """The arcs of wrap k at rows rr, in ground [m]."""
+    rot, org = np.real(rows.rot[rr, k]), np.real(rows.org[rr, k])
+    if rows.points is not None and rows.points[rr[0], k] is not None:
+        local = [rows.points[r, k] for r in rr]
+        return [pts @ R.T + o for pts, R, o in zip(local, rot, org, strict=True)]
+    screw, r1 = rows.screw[rr, k], np.real(rows.t1[rr, k])
+    steps = np.maximum((np.abs(np.real(rows.arc[rr, k])) / DRAW_STEP).astype(int), 1)
+    arcs: list[np.ndarray | None] = [None] * rr.size
+    for count in np.unique(steps):
+        sel = np.flatnonzero(steps == count)
+        t = np.linspace(0.0, 1.0, count + 1)
+        axis = np.broadcast_to(screw[sel, None, :3], (sel.size, t.size, 3))
+        start = np.broadcast_to(r1[sel, None], (sel.size, t.size, 3))
+        local = rotate(start, axis, t * screw[sel, 3:4]) + t[:, None] * screw[sel, None, 4:]
+        ground = np.einsum("sij,stj->sti", rot[sel], local) + org[sel, None]
+        for j, i in enumerate(sel):
+            arcs[i] = ground[j]
+    return arcs
 
 
 def _segment_rows(call, p, s) -> WrapRows:

@@ -33,6 +33,7 @@ from mrsolve.models.model import WrapCylinder, WrapEllipsoid, WrapObject, WrapSp
 from .wrap_math import COMPLEX_STEP, norm, rotate
 
 __all__ = [
+    "DRAW_STEP",
     "SegmentWrap",
     "Status",
     "STATUS_CODES",
