@@ -115,12 +115,19 @@ class MuscleWrapping:
         states: What each wrap did.
         paths: Per frame, the path polyline in ground, surface points of
             every wrap included (n arrays (k, 3) [m]); None unless asked.
+        elements: With `paths`, per frame the final path as OpenSim holds
+            it: (elements, where, measured): the elements (>= 0: a path
+            point's index; -(2k + 1), -(2k + 2): wrap k's tangent points),
+            their locations in ground now and where OpenSim's length
+            measures them (a tangent point's first reading, see the module
+            docstring) [m].
     """
 
     length: np.ndarray
     derivative: np.ndarray | None
     states: WrapStates
     paths: list[np.ndarray] | None = None
+    elements: list[tuple[tuple[int, ...], np.ndarray, np.ndarray]] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -407,8 +414,11 @@ class _Path:
         length = self.length.reshape(self.n, self.per_frame)
         derivative = np.imag(length) / COMPLEX_STEP if self.has_directions else None
         states = _states(self.rows, groups, self.per_frame, self.n, self.nk)
-        drawn = _polylines(self.rows, groups, self.per_frame, self.n) if self.keep_source else None
-        return MuscleWrapping(np.real(length[:, 0]), derivative, states, drawn)
+        drawn = elements = None
+        if self.keep_source:
+            drawn = _polylines(self.rows, groups, self.per_frame, self.n)
+            elements = _elements(self.rows, groups, self.per_frame, self.n)
+        return MuscleWrapping(np.real(length[:, 0]), derivative, states, drawn, elements)
 
 
 def _run(requests: list[_Request], source: str) -> list[WrapRows]:
@@ -636,6 +646,18 @@ def _polylines(rows: _Rows, groups: list[_Group], per_frame: int, n: int) -> lis
                 pieces.append(_arcs(rows, first, _wrap_of(e)))
         for i, r in enumerate(first):
             out[r // per_frame] = np.concatenate([piece[i] for piece in pieces])
+    return out
+
+
+def _elements(rows: _Rows, groups: list[_Group], per_frame: int, n: int) -> list:
+    """Each frame's final path: elements, current and measured ground locations."""
+    out: list = [None] * n
+    for g in groups:
+        first = g.rows[g.rows % per_frame == 0]
+        now = np.stack([np.real(rows.position(first, e)) for e in g.structure], axis=1)
+        seen = np.stack([np.real(rows.ground(first, e)) for e in g.structure], axis=1)
+        for i, r in enumerate(first):
+            out[r // per_frame] = (g.structure, now[i], seen[i])
     return out
 
 
