@@ -13,7 +13,21 @@
 
 from .convert import Conversion, cached_conversion, convert
 from .exceptions import DataFileError, ModelFileError, MrsolveError, UnsupportedElementError
-from .model import Body, Coordinate, Joint, Marker, Model, Muscle
+from .model import (
+    Body,
+    Coordinate,
+    CoordinateCoupler,
+    Joint,
+    Marker,
+    Model,
+    Muscle,
+    PathWrap,
+    WrapCylinder,
+    WrapEllipsoid,
+    WrapObject,
+    WrapSphere,
+    WrapTorus,
+)
 from .osim import read_osim
 from .urdf_reader import read_urdf
 
@@ -21,6 +35,7 @@ __all__ = [
     "Body",
     "Conversion",
     "Coordinate",
+    "CoordinateCoupler",
     "DataFileError",
     "Joint",
     "Marker",
@@ -28,7 +43,13 @@ __all__ = [
     "ModelFileError",
     "MrsolveError",
     "Muscle",
+    "PathWrap",
     "UnsupportedElementError",
+    "WrapCylinder",
+    "WrapEllipsoid",
+    "WrapObject",
+    "WrapSphere",
+    "WrapTorus",
     "cached_conversion",
     "convert",
     "read_osim",
