@@ -304,3 +304,54 @@ def test_moment_arms_match_finite_differences_of_own_lengths(case: Case):
     )
     assert keep.mean() > 0.99
     assert err.max() <= FD_TOL
+
+
+# The velocity terms of inverse dynamics against the Lagrange equations of
+# mrsolve's own mass matrix (central differences, step [rad], of M(q)), at
+# one pose with only the knee moving [N m]: rounding of M's differences.
+LAGRANGE_STEP = 1e-6
+LAGRANGE_TOL = 1e-7
+
+
+def test_knee_velocity_terms_follow_the_mass_matrix(case: Case):
+    """Rajagopal's inverse dynamics differs from OpenSim's by up to 0.4 N RMS
+    (test_inverse_dynamics): with only the knee moving, OpenSim's generalized
+    forces differ from mrsolve's by 0.39 N at pelvis_tx for 3 rad/s, while
+    static poses and pure accelerations agree to 1e-13 (its mass matrix is
+    mrsolve's). The velocity terms are fixed by the mass matrix (Christoffel
+    symbols, u = qdot); mrsolve's satisfy them, so the difference lies in
+    OpenSim's velocity terms for the walker knee (a CustomJoint whose
+    rotations are splines of the knee angle)."""
+    if case.name != "rajagopal2016":
+        pytest.skip("the walker knee is Rajagopal's")
+    import pinocchio as pin
+    from mrsolve.kinematics.inverse_dynamics import inverse_dynamics
+
+    skel, names = case.motion.skeleton, case.motion.model.coordinate_names
+    q0 = case.motion.q[75]
+    knee, nc = names.index("knee_angle_r"), len(names)
+
+    def mass(q):
+        conf = skel.configuration(q[None])
+        m = pin.crba(skel.pin_model, skel.pin_model.createData(), conf.q[0])
+        m = np.triu(m) + np.triu(m, 1).T
+        return conf.coupling[0].T @ m @ conf.coupling[0]
+
+    h, w = LAGRANGE_STEP, 3.0
+    steps = h * np.eye(nc)
+    dm_dknee = (mass(q0 + steps[knee]) - mass(q0 - steps[knee])) / (2 * h)
+    dmkk = np.array(
+        [(mass(q0 + e)[knee, knee] - mass(q0 - e)[knee, knee]) / (2 * h) for e in steps]
+    )
+    lagrange = (dm_dknee[:, knee] - 0.5 * dmkk) * w * w
+    zero = np.zeros((1, nc))
+    u = zero.copy()
+    u[0, knee] = w
+    ours = (
+        inverse_dynamics(skel, q0[None], u, zero, ())[0]
+        - inverse_dynamics(skel, q0[None], zero, zero, ())[0]
+    )
+    err = np.abs(ours - lagrange).max()
+    print(f"\nknee velocity terms vs Lagrange of the mass matrix: max |error| {err:.3g} N m")
+    assert np.abs(lagrange).max() > 1.0  # the terms are there
+    assert err <= LAGRANGE_TOL
