@@ -8,11 +8,16 @@ unknown wrap type, a PathWrap naming a missing wrap object, a coupler naming
 a missing coordinate, a range outside the path, degenerate dimensions, a bad
 quadrant or method, a duplicate wrap object name. A coupler of two
 independent coordinates is unsupported (dropped with
-``ignore_unsupported``).
+``ignore_unsupported``). An OpenSim 3 document's wraps are read too, and
+its wrapped length agrees with OpenSim's (in a subprocess).
 """
 
 from __future__ import annotations
 
+import importlib.util
+import json
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -252,3 +257,97 @@ def test_coupler_of_two_coordinates_is_unsupported(tmp_path: Path):
 def test_disabled_coupler_is_not_read(tmp_path: Path):
     path = _broken(tmp_path, "<isEnforced>true</isEnforced>", "<isEnforced>false</isEnforced>")
     assert read_osim(path).couplers == ()
+
+
+# An OpenSim 3 document (Version 30000): a wrap cylinder under the body that
+# owns it, a muscle whose wraps sit in the old MuscleWrapSet / MuscleWrap,
+# path points naming their body, a coupler disabled with isDisabled.
+V3 = """<?xml version="1.0" encoding="UTF-8"?>
+<OpenSimDocument Version="30000">
+<Model name="v3arm">
+  <BodySet><objects>
+    <Body name="ground"><mass>0</mass></Body>
+    <Body name="arm">
+      <mass>1</mass><mass_center>0 -0.2 0</mass_center>
+      <inertia_xx>0.01</inertia_xx><inertia_yy>0.001</inertia_yy><inertia_zz>0.01</inertia_zz>
+      <Joint><PinJoint name="shoulder">
+        <parent_body>ground</parent_body>
+        <location_in_parent>0 1 0</location_in_parent>
+        <orientation_in_parent>0 0 0</orientation_in_parent>
+        <location>0 0 0</location><orientation>0 0 0</orientation>
+        <CoordinateSet><objects>
+          <Coordinate name="theta"><motion_type>rotational</motion_type>
+            <range>-2 2</range></Coordinate>
+        </objects></CoordinateSet>
+      </PinJoint></Joint>
+      <WrapObjectSet><objects>
+        <WrapCylinder name="roll">
+          <xyz_body_rotation>0.1 0 0</xyz_body_rotation>
+          <translation>0 0 0.002</translation>
+          <active>true</active><quadrant>-x</quadrant>
+          <radius>0.03</radius><length>0.1</length>
+        </WrapCylinder>
+      </objects></WrapObjectSet>
+    </Body>
+  </objects></BodySet>
+  <ConstraintSet><objects>
+    <CoordinateCouplerConstraint name="off">
+      <isDisabled>true</isDisabled>
+      <independent_coordinate_names>theta</independent_coordinate_names>
+      <dependent_coordinate_name>theta</dependent_coordinate_name>
+      <coupled_coordinates_function><LinearFunction><coefficients>1 0</coefficients>
+      </LinearFunction></coupled_coordinates_function>
+    </CoordinateCouplerConstraint>
+  </objects></ConstraintSet>
+  <ForceSet><objects>
+    <Thelen2003Muscle name="m">
+      <GeometryPath><PathPointSet><objects>
+        <PathPoint name="a"><body>ground</body><location>-0.05 1.2 0.01</location></PathPoint>
+        <PathPoint name="b"><body>arm</body><location>-0.04 -0.15 -0.01</location></PathPoint>
+      </objects></PathPointSet>
+      <MuscleWrapSet><objects>
+        <MuscleWrap name="w"><wrap_object>roll</wrap_object><method>hybrid</method>
+          <range>-1 -1</range></MuscleWrap>
+      </objects></MuscleWrapSet></GeometryPath>
+      <max_isometric_force>100</max_isometric_force>
+      <optimal_fiber_length>0.1</optimal_fiber_length>
+      <tendon_slack_length>0.2</tendon_slack_length>
+      <pennation_angle_at_optimal>0</pennation_angle_at_optimal>
+    </Thelen2003Muscle>
+  </objects></ForceSet>
+</Model>
+</OpenSimDocument>
+"""
+# OpenSim against mrsolve on that file: the same algorithm [m].
+V3_OPENSIM_TOL = 1e-10
+
+
+def test_opensim3_document(tmp_path: Path):
+    path = tmp_path / "v3.osim"
+    path.write_text(V3)
+    model = read_osim(path)
+    (roll,) = model.wrap_objects
+    assert isinstance(roll, WrapCylinder) and roll.body == "arm" and roll.quadrant == (0, -1)
+    np.testing.assert_allclose(roll.frame.translation, [0, 0, 0.002], rtol=0, atol=FRAME_TOL)
+    assert model.muscle("m").wraps == (PathWrap("w", "roll", "hybrid", (-1, -1)),)
+    assert model.couplers == ()  # isDisabled
+    if importlib.util.find_spec("opensim") is None:
+        pytest.skip("the opensim package is not installed (pip install opensim)")
+    from mrsolve.kinematics.muscle_paths import path_geometry
+    from mrsolve.kinematics.skeleton import Skeleton
+
+    poses = np.linspace(-1.5, 1.5, 31)[:, None]
+    geo = path_geometry(Skeleton.from_model(model), poses)
+    assert geo.wrap_states["m"].wraps.any() and not geo.wrap_states["m"].wraps.all()
+    spec = {"coordinates": ["theta"], "poses": poses.tolist()}
+    (tmp_path / "in.json").write_text(json.dumps(spec))
+    worker = Path(__file__).parent / "opensim_worker.py"
+    subprocess.run(
+        [sys.executable, str(worker), str(path), f"{tmp_path}/in.json", f"{tmp_path}/out.json"],
+        check=True,
+        capture_output=True,
+    )
+    ref = json.loads((tmp_path / "out.json").read_text())
+    err = np.abs(np.array(ref["length"])[:, 0] - geo.length[:, 0]).max()
+    print(f"\nOpenSim 3 document vs OpenSim: max |l_MT error| {err:.3g} m")
+    assert err <= V3_OPENSIM_TOL
