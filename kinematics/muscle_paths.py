@@ -22,12 +22,15 @@ contributes a unit wrench; the wrenches are summed per muscle and body and
 multiplied by the body Jacobians (one small matrix product per frame).
 
 Muscles with PathWraps take their paths from
-:mod:`~mrsolve.kinematics.path_wrapping` (OpenSim's wrapping procedure),
-whose complex-step gradients dl/dx of every path point and dl/d(twist) of
-every wrap frame become the same per-body wrenches: a point's gradient G at x
-on body b is [G, (x - o_b) x G], a wrap frame's (F, M) about its origin o_W
-is [F, M + (o_W - o_b) x F] on the wrap's body. With coordinate couplers,
-the moment arms are OpenSim's: on the constraint manifold
+:mod:`~mrsolve.kinematics.path_wrapping` (OpenSim's wrapping procedure, all
+wrapped muscles at once). Their dl/dq are complex steps through that
+procedure along each coordinate that moves some but not all of the
+muscle's bodies (the others move its path rigidly: dl/dq = 0): per unit of
+the coordinate, every path point moves by J_v + J_w x (x - o) of its body
+(plus a moving point's location derivative) and every wrap frame turns by
+J_w and moves by J_v + J_w x (o_W - o) of its body, so the derivative
+includes how the tangent points move, through every pass. With coordinate
+couplers, the moment arms are OpenSim's: on the constraint manifold
 (:mod:`~mrsolve.kinematics.couplers`).
 """
 

@@ -280,7 +280,7 @@ class _Request:
 class _Path:
     """One muscle's rows and groups through the procedure."""
 
-    def __init__(self, job: WrapJob, keep_source: bool):
+    def __init__(self, job: WrapJob, draw: bool):
         n = job.x.shape[0]
         self.n, self.nk = n, len(job.objects)
         self.muscle, self.objects = job.muscle, job.objects
@@ -296,7 +296,7 @@ class _Path:
         self.passes = 1 if self.nk < 2 else MAX_PASSES
         npts = job.x.shape[1]
         self.ranges = [_point_range(w.range, npts) for w in job.muscle.wraps]
-        self.keep_source = keep_source
+        self.draw = draw
 
     def prepare(self, g: _Group, i: int) -> list[_Request]:
         """Remove the slot-i wrap's tangent points from group g and, if it
@@ -383,7 +383,7 @@ class _Path:
             rows.t2[rr, k] = out.r2[flat]
             rows.arc[rr, k] = out.length[flat]
             rows.turn[rr, k] = _turn(out, flat)
-            if self.keep_source:
+            if self.draw:
                 _keep_drawing(rows, rr, k, out, flat)
             a = candidates[b] + 1
             new = structure[:a] + (_tangent(k, 1), _tangent(k, 2)) + structure[a:]
@@ -415,7 +415,7 @@ class _Path:
         derivative = np.imag(length) / COMPLEX_STEP if self.has_directions else None
         states = _states(self.rows, groups, self.per_frame, self.n, self.nk)
         drawn = elements = None
-        if self.keep_source:
+        if self.draw:
             drawn = _polylines(self.rows, groups, self.per_frame, self.n)
             elements = _elements(self.rows, groups, self.per_frame, self.n)
         return MuscleWrapping(np.real(length[:, 0]), derivative, states, drawn, elements)
