@@ -13,9 +13,20 @@ PathWrap's ``hybrid``, ``midpoint`` or ``axial``. They transcribe OpenSim
 - ``wrap_ellipsoid`` in ``kinematics/wrap_ellipsoid.py`` and ``wrap_torus``
   in ``kinematics/wrap_torus.py``.
 
+A function may take a keyword ``several_wraps: bool = False`` (whether the
+path has more than one PathWrap, which changes OpenSim's cylinder, also
+inside the torus); the callers pass it to those that do.
+
 :func:`wrap_segment` dispatches on the wrap object's type. The path-level
 procedure (which segment of a path wraps, several wraps in turn) is in
-:mod:`mrsolve.kinematics.path_wrapping`.
+:mod:`mrsolve.kinematics.path_wrapping`; it calls the single-segment
+function once per distinct segment and frame, and takes the segment
+gradients for the derivatives (its tangent points then move with the wrap
+body). The cylinder and sphere also have a vectorized form on many rows at
+once, :class:`WrapRows`, safe for complex steps (so the path's derivatives
+follow the tangent points through several wraps);
+:func:`segment_wrap_from_rows` turns such a form into the single-segment
+function with exact gradients.
 """
 
 from __future__ import annotations
