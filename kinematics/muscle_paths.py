@@ -22,12 +22,15 @@ contributes a unit wrench; the wrenches are summed per muscle and body and
 multiplied by the body Jacobians (one small matrix product per frame).
 
 Muscles with PathWraps take their paths from
-:mod:`~mrsolve.kinematics.path_wrapping` (OpenSim's wrapping procedure),
-whose complex-step gradients dl/dx of every path point and dl/d(twist) of
-every wrap frame become the same per-body wrenches: a point's gradient G at x
-on body b is [G, (x - o_b) x G], a wrap frame's (F, M) about its origin o_W
-is [F, M + (o_W - o_b) x F] on the wrap's body. With coordinate couplers,
-the moment arms are OpenSim's: on the constraint manifold
+:mod:`~mrsolve.kinematics.path_wrapping` (OpenSim's wrapping procedure, all
+wrapped muscles at once). Their dl/dq are complex steps through that
+procedure along each coordinate that moves some but not all of the
+muscle's bodies (the others move its path rigidly: dl/dq = 0): per unit of
+the coordinate, every path point moves by J_v + J_w x (x - o) of its body
+(plus a moving point's location derivative) and every wrap frame turns by
+J_w and moves by J_v + J_w x (o_W - o) of its body, so the derivative
+includes how the tangent points move, through every pass. With coordinate
+couplers, the moment arms are OpenSim's: on the constraint manifold
 (:mod:`~mrsolve.kinematics.couplers`).
 """
 
@@ -290,19 +293,22 @@ def path_geometry(
     sel = model.muscles if muscles is None else tuple(model.muscle(m) for m in muscles)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q)
     n, nc, nm = q.shape[0], skel.n_coordinates, len(sel)
-    length = np.zeros((n, nm))
-    dldq = np.zeros((n, nm, nc))
     plain = [k for k, m in enumerate(sel) if not m.wraps]
+    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    plain_length = np.zeros((n, len(plain)))
+    plain_dldq = np.zeros((n, len(plain), nc))
     if plain:
         table = _path_table(skel, [sel[k] for k in plain])
-        plain_length = np.zeros((n, len(plain)))
-        plain_dldq = np.zeros((n, len(plain), nc))
         for t0 in range(0, n, _CHUNK_FRAMES):
             frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
             _path_chunk(table, fk, q, frames, len(plain), plain_length[frames], plain_dldq[frames])
+    if wrapped:
+        length = np.zeros((n, nm))
+        dldq = np.zeros((n, nm, nc))
         length[:, plain] = plain_length
         dldq[:, plain] = plain_dldq
-    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    else:
+        length, dldq = plain_length, plain_dldq
     states = {}
     if wrapped:
         found = _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq)

@@ -256,3 +256,102 @@ def test_inverse_dynamics(case: Case):
     )
     assert rms.max() <= ID_RMS_TOL
     assert peak.max() <= ID_MAX_TOL
+
+
+# Analytic moment arms against central differences of mrsolve's own lengths
+# at every FD_EVERY-th reference frame [rad, m], as test_moment_arms.py.
+FD_STEP = 1e-6
+FD_TOL = 1e-8
+FD_EVERY = 8
+
+
+def test_moment_arms_match_finite_differences_of_own_lengths(case: Case):
+    from mrsolve.kinematics.couplers import dependent_values
+    from mrsolve.kinematics.muscle_paths import path_geometry
+
+    model, skel = case.motion.model, case.motion.skeleton
+    idx = case.motion.window(case.ref_lengths.times[0], case.ref_lengths.times[-1])
+    q = case.motion.q[idx][case.frames[::FD_EVERY]]
+    n, nc = q.shape
+    dependent = {k.dependent for k in model.couplers}
+    free = [c for c in range(nc) if model.coordinate_names[c] not in dependent]
+    steps = FD_STEP * np.eye(nc)[free]
+    plus = dependent_values(model, (q[:, None] + steps).reshape(-1, nc))
+    minus = dependent_values(model, (q[:, None] - steps).reshape(-1, nc))
+    geo = path_geometry(skel, np.concatenate([q, plus, minus]), muscles=case.muscles)
+    m = n * len(free)
+    lp = geo.length[n : n + m].reshape(n, len(free), -1)
+    lm = geo.length[n + m :].reshape(n, len(free), -1)
+    fd = -(lp - lm) / (2 * FD_STEP)  # (n, free, muscles)
+    analytic = geo.moment_arm[:n][:, :, free].transpose(0, 2, 1)
+    # Leave out pairs whose wraps change state between q - h and q + h.
+    keep = np.ones_like(fd, dtype=bool)
+    for j, name in enumerate(case.muscles):
+        st = geo.wrap_states.get(name)
+        if st is None:
+            continue
+        a = st.wraps[n : n + m].reshape(n, len(free), -1)
+        b = st.wraps[n + m :].reshape(n, len(free), -1)
+        sa = st.segment[n : n + m].reshape(n, len(free), -1)
+        sb = st.segment[n + m :].reshape(n, len(free), -1)
+        keep[:, :, j] = ((a == b) & (sa == sb)).all(axis=2)
+    err = np.where(keep, np.abs(analytic - fd), 0.0)
+    k, c, j = np.unravel_index(err.argmax(), err.shape)
+    print(
+        f"\n{case.name} analytic vs FD of own lengths: max {err.max():.3g} m "
+        f"({case.muscles[j]} about {model.coordinate_names[free[c]]}), "
+        f"{(~keep).sum()} of {keep.size} next to a switch left out"
+    )
+    assert keep.mean() > 0.99
+    assert err.max() <= FD_TOL
+
+
+# The velocity terms of inverse dynamics against the Lagrange equations of
+# mrsolve's own mass matrix (central differences, step [rad], of M(q)), at
+# one pose with only the knee moving [N m]: rounding of M's differences.
+LAGRANGE_STEP = 1e-6
+LAGRANGE_TOL = 1e-7
+
+
+def test_knee_velocity_terms_follow_the_mass_matrix(case: Case):
+    """Rajagopal's inverse dynamics differs from OpenSim's by up to 0.4 N RMS
+    (test_inverse_dynamics): with only the knee moving, OpenSim's generalized
+    forces differ from mrsolve's by 0.39 N at pelvis_tx for 3 rad/s, while
+    static poses and pure accelerations agree to 1e-13 (its mass matrix is
+    mrsolve's). The velocity terms are fixed by the mass matrix (Christoffel
+    symbols, u = qdot); mrsolve's satisfy them, so the difference lies in
+    OpenSim's velocity terms for the walker knee (a CustomJoint whose
+    rotations are splines of the knee angle)."""
+    if case.name != "rajagopal2016":
+        pytest.skip("the walker knee is Rajagopal's")
+    import pinocchio as pin
+    from mrsolve.kinematics.inverse_dynamics import inverse_dynamics
+
+    skel, names = case.motion.skeleton, case.motion.model.coordinate_names
+    q0 = case.motion.q[75]
+    knee, nc = names.index("knee_angle_r"), len(names)
+
+    def mass(q):
+        conf = skel.configuration(q[None])
+        m = pin.crba(skel.pin_model, skel.pin_model.createData(), conf.q[0])
+        m = np.triu(m) + np.triu(m, 1).T
+        return conf.coupling[0].T @ m @ conf.coupling[0]
+
+    h, w = LAGRANGE_STEP, 3.0
+    steps = h * np.eye(nc)
+    dm_dknee = (mass(q0 + steps[knee]) - mass(q0 - steps[knee])) / (2 * h)
+    dmkk = np.array(
+        [(mass(q0 + e)[knee, knee] - mass(q0 - e)[knee, knee]) / (2 * h) for e in steps]
+    )
+    lagrange = (dm_dknee[:, knee] - 0.5 * dmkk) * w * w
+    zero = np.zeros((1, nc))
+    u = zero.copy()
+    u[0, knee] = w
+    ours = (
+        inverse_dynamics(skel, q0[None], u, zero, ())[0]
+        - inverse_dynamics(skel, q0[None], zero, zero, ())[0]
+    )
+    err = np.abs(ours - lagrange).max()
+    print(f"\nknee velocity terms vs Lagrange of the mass matrix: max |error| {err:.3g} N m")
+    assert np.abs(lagrange).max() > 1.0  # the terms are there
+    assert err <= LAGRANGE_TOL
