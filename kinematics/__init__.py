@@ -22,18 +22,13 @@ Pinocchio.
 - :mod:`~mrsolve.kinematics.pipeline`: from files to results.
 """
 
-<<<<<<< HEAD
+from .couplers import coupler_jacobian, dependent_values, independent_coordinates
 from .ik_output import write_ik_results
 from .ik_setup import IKSetup, read_ik_setup
 from .inverse_dynamics import AppliedLoad, applied_loads, inverse_dynamics
 from .inverse_kinematics import IKResult, inverse_kinematics
-from .muscle_paths import PathGeometry, body_kinematics, path_geometry
-=======
-from .couplers import coupler_jacobian, dependent_values, independent_coordinates
-from .inverse_dynamics import AppliedLoad, applied_loads, inverse_dynamics
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry, path_points
 from .path_switches import PathSwitch, describe_switches
->>>>>>> wrap
 from .pipeline import (
     Motion,
     body_tables,
@@ -68,14 +63,10 @@ __all__ = [
     "inverse_kinematics",
     "load_motion",
     "path_geometry",
-<<<<<<< HEAD
+    "path_points",
     "read_ik_setup",
     "read_table",
-    "write_ik_results",
-=======
-    "path_points",
-    "read_table",
     "wrap_segment",
->>>>>>> wrap
+    "write_ik_results",
     "write_sto",
 ]
