@@ -77,7 +77,10 @@ def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bo
     for guess in ("hot", "arbitrary"):
         for f in formulations:
             started = time.perf_counter()
-            sol = solve(problem, formulation=f, guess=guess, options=opts)
+            # The paper's arbitrary guess as printed (mrsolve's default
+            # arbitrary guess clips its fiber lengths: formulations 2 and 4).
+            chosen = "paper" if guess == "arbitrary" else guess
+            sol = solve(problem, formulation=f, guess=chosen, options=opts)
             cpu = time.perf_counter() - started
             row = {
                 "guess": guess,
@@ -90,7 +93,7 @@ def run_table(name: str, a_min: float, formulations, accuracy: bool, verbose: bo
                 "max_reserve": float(np.abs(sol.reserves).max()),
             }
             if sol.converged and accuracy:
-                fine = solve(problem, formulation=f, guess=guess, intervals=200, options=opts)
+                fine = solve(problem, formulation=f, guess=chosen, intervals=200, options=opts)
                 fine_e = np.column_stack(
                     [
                         np.interp(sol.times, fine.times, fine.excitations[:, m])

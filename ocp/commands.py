@@ -284,7 +284,13 @@ def _solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--formulation", type=int, default=3, choices=(1, 2, 3, 4), help=FORMULATION_HELP
     )
-    p.add_argument("--guess", default="arbitrary", choices=("arbitrary", "hot"))
+    p.add_argument(
+        "--guess",
+        default="arbitrary",
+        choices=("arbitrary", "hot", "paper"),
+        help="initial guess: arbitrary (constants; the default), hot (from static "
+        "optimization), paper (the paper's arbitrary guess as printed)",
+    )
     p.add_argument("--transcription", default="lgr", choices=("lgr", "trapezoidal"))
     p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
     p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
@@ -340,7 +346,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--min-activation", type=float, help="with --example: lower activation bound (default 0)"
     )
     p.add_argument("--transcription", choices=("lgr", "trapezoidal"), help="with --example")
-    p.add_argument("--guess", choices=("arbitrary", "hot"), help="with --example")
+    p.add_argument("--guess", choices=("arbitrary", "hot", "paper"), help="with --example")
     p.add_argument(
         "--no-central",
         action="store_true",

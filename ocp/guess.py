@@ -1,7 +1,15 @@
 """Initial guesses of the paper, by name.
 
-- ``arbitrary``: constants: 0.2 for excitations, activations and normalized
-  tendon forces, 1 for normalized fiber lengths, 0 for the rest.
+- ``paper``: the paper's arbitrary guess as printed: constants, 0.2 for
+  excitations, activations and normalized tendon forces, 1 for normalized
+  fiber lengths, 0 for the rest.
+- ``arbitrary`` (the default of :func:`mrsolve.ocp.solver.solve`): the same,
+  but a fiber length of 1 is clipped where it would put the tendon force
+  outside the tendon force bounds (0 to 5): on a short tendon it means
+  forces of ~1e12 F_M0 (formulation 4 on gait2392: 38 IPOPT iterations
+  instead of 407; on emg_walking's right leg 48 instead of no convergence in
+  2000; formulation 2 on the simple model converges, which from the paper's
+  guess it does not). For formulations 1 and 3 the two are the same.
 - ``hot``: activations from static optimization (rigid tendon) on the state
   grid; tendon forces from the static muscle forces; fiber lengths
   consistent with those tendon forces through the Hill equilibrium; u_F and
@@ -17,10 +25,26 @@ from mrsolve.muscles import equilibrium
 
 __all__ = ["initial_guess", "GUESSES"]
 
-GUESSES = ("arbitrary", "hot")
+GUESSES = ("arbitrary", "hot", "paper")
 
 #: The arbitrary guess by part name (parts not named start at 0).
 ARBITRARY = {"activation": 0.2, "tendon_force": 0.2, "fiber_length": 1.0, "excitation": 0.2}
+
+
+def _fiber_length_within_force_bounds(t, value: float) -> np.ndarray:
+    """The constant normalized fiber length `value`, clipped at each state
+    point to the lengths whose tendon force lies within the tendon force
+    bounds (those of formulations 1 and 3): a constant 1 leaves short
+    tendons stretched to forces of ~1e12 F_M0, a start IPOPT may not
+    recover from. (c, ns) for the compliant muscles c."""
+    p = t.problem
+    c = t.layout.x.part("fiber_length").members
+    params = p.muscles.subset(c)
+    lmt = p.data.sample(t.state_times).length[:, c]  # (ns, c)
+    lo_force, hi_force = p.bounds.tendon_force
+    shortest = equilibrium.fiber_length_from_tendon_force(params, hi_force, lmt)
+    longest = equilibrium.fiber_length_from_tendon_force(params, max(lo_force, 0.0), lmt)
+    return np.clip(value, np.nan_to_num(shortest, nan=0.0), np.nan_to_num(longest, nan=value)).T
 
 
 def initial_guess(t, name: str) -> np.ndarray:
@@ -29,8 +53,11 @@ def initial_guess(t, name: str) -> np.ndarray:
     bounds."""
     layout, p, form = t.layout, t.problem, t.form
     ns, nc = layout.state_points, layout.control_points
-    if name == "arbitrary":
-        x = layout.x.fill({k: v for k, v in ARBITRARY.items() if k in layout.x}, ns)
+    if name in ("arbitrary", "paper"):
+        states = {k: v for k, v in ARBITRARY.items() if k in layout.x}
+        if "fiber_length" in states and name == "arbitrary":
+            states["fiber_length"] = _fiber_length_within_force_bounds(t, states["fiber_length"])
+        x = layout.x.fill(states, ns)
         u = layout.u.fill({k: v for k, v in ARBITRARY.items() if k in layout.u}, nc)
     elif name == "hot":
         from .static_optimization import static_optimization

@@ -56,12 +56,20 @@ def test_explicit_starts_are_scaled(simple, number, guess):
     assert _scaling(t, w0) == 8
 
 
-def test_formulation_4_arbitrary_on_gait2392_is_scaled():
+def test_fiber_lengths_of_one_on_gait2392_are_scaled():
+    """The paper's arbitrary guess as printed (every fiber length 1) stretches
+    gait2392's short tendons to forces of ~1e12 F_M0; the arbitrary guess
+    clips them (mrsolve.ocp.guess), so its start is an ordinary one."""
     t = transcribe(example_problem("gait2392"), formulation(4), make("lgr", INTERVALS))
-    w0 = initial_guess(t, "arbitrary")
-    assert start_violation(t, w0) > 1e3 * BADLY_SCALED_START
-    assert _scaling(t, w0) == 8
-    assert _scaling(t, w0, mumps_scaling="off") == 0
+    clipped = initial_guess(t, "arbitrary")
+    assert start_violation(t, clipped) < BADLY_SCALED_START / MARGIN
+    assert _scaling(t, clipped) == 0
+    x, u = t.layout.split(clipped)
+    x[t.layout.x.rows("fiber_length")] = 1.0
+    printed = t.layout.join(x, u)
+    assert start_violation(t, printed) > 1e3 * BADLY_SCALED_START
+    assert _scaling(t, printed) == 8
+    assert _scaling(t, printed, mumps_scaling="off") == 0
 
 
 def test_forced_and_refused(simple):

@@ -371,23 +371,31 @@ def test_activation_dynamics_on_the_grid(solved, number):
     assert worst < ACTIVATION_RATE_TOL
 
 
-def test_formulation_2_from_the_arbitrary_guess(problem, solved, record_property):
-    """The paper's formulation 2 did not converge from the arbitrary guess.
+def test_formulation_2_from_the_arbitrary_guess(problem, solved):
+    """From the default arbitrary guess (fiber lengths kept where the tendon
+    force is within its bounds) formulation 2 converges, to formulation 4's
+    optimum (the same state bounds; F4's bound on u_v is not active)."""
+    sol = solve(problem, formulation=2, intervals=INTERVALS, options=SolverOptions(verbose=False))
+    assert sol.converged, sol.status
+    _assert_same_optimum(sol, solved(4))
+
+
+def test_formulation_2_from_the_papers_guess(problem, solved, record_property):
+    """The paper's formulation 2 did not converge from its arbitrary guess.
     Recorded, not required: the outcome is an xfail with IPOPT's status, or,
-    should it converge, it must agree with formulation 4 (the same state
-    bounds; F4's bound on u_v is not active)."""
+    should it converge, it must agree with formulation 4."""
     sol = solve(
         problem,
         formulation=2,
         intervals=INTERVALS,
-        guess="arbitrary",
+        guess="paper",
         options=SolverOptions(verbose=False, max_iterations=F2_MAX_ITERATIONS),
     )
     record_property("status", sol.status)
     record_property("iterations", sol.iterations)
     if not sol.converged:
         pytest.xfail(
-            f"formulation 2, arbitrary guess: {sol.status} after {sol.iterations} iterations "
+            f"formulation 2, the paper's guess: {sol.status} after {sol.iterations} iterations "
             "(the paper's finding: it does not converge)"
         )
     _assert_same_optimum(sol, solved(4))

@@ -86,7 +86,7 @@ def limit_check(
         f"{tau:g} s, kT = {kT:g}"
     )
     # The hot start (static optimization) is what the limit approaches; from
-    # the arbitrary guess formulation 4's stiff tendons start at forces of
+    # the paper's guess formulation 4's stiff tendons start at forces of
     # ~e^50 F_M0 and IPOPT's restoration fails.
     lim = solve(
         limit_p,
