@@ -1,9 +1,12 @@
-"""Speed of mrsolve's kinematics layer on gait2392, and of OpenSim on the same work.
+"""Speed of mrsolve's kinematics layer on gait2392 and rajagopal2016, and of
+OpenSim on the same work.
 
 A script, not a test. On ``gait2392/subject01_simbody.osim`` (92 muscles, 23
 coordinates) with ``subject01_walk1_ik.mot`` and ``subject01_walk1_grf.xml``
 (two ground reaction forces), over the 121 reference frames from 0.5 s to
-2.5 s, it times
+2.5 s, and on ``rajagopal2016/subject_scaled_walk.osim`` (80 muscles, 42 of
+them over 40 wrap cylinders, 39 coordinates, 2 couplers) with every frame
+of ``ik_walk.mot`` (238) and ``grf_walk.xml``, it times
 
 (a) muscle geometry: l_MT [m], v_MT [m/s] and the moment arms [m] of all 92
     muscles about all 23 coordinates, with
@@ -84,12 +87,27 @@ from mrsolve.kinematics.storage import read_table
 from mrsolve.models.osim import read_osim
 from mrsolve.models.paths import data_dir
 
-T0, T1 = 0.5, 2.5  # [s], the reference frames
 ID_CUTOFF = 6.0  # [Hz]
 TARGET = 1.0  # [s], mrsolve's target for (a) and (b)
-MODEL = "gait2392/subject01_simbody.osim"
-MOTION = "gait2392/subject01_walk1_ik.mot"
-LOADS = "gait2392/subject01_walk1_grf.xml"
+#: mrsolve's geometry must be this many times faster than OpenSim's.
+SPEEDUP_TARGET = 100.0
+#: (model, motion, loads, t0 [s], t1 [s]) under the data folder.
+CASES = {
+    "gait2392": (
+        "gait2392/subject01_simbody.osim",
+        "gait2392/subject01_walk1_ik.mot",
+        "gait2392/subject01_walk1_grf.xml",
+        0.5,
+        2.5,
+    ),
+    "rajagopal2016": (
+        "rajagopal2016/subject_scaled_walk.osim",
+        "rajagopal2016/ik_walk.mot",
+        "rajagopal2016/grf_walk.xml",
+        0.0,
+        2.37,
+    ),
+}
 
 
 def best_of(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
@@ -103,9 +121,10 @@ def best_of(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
 
 
 # ---- mrsolve -------------------------------------------------------------------------
-def time_mrsolve(data: Path, repeats: int) -> dict[str, Any]:
+def time_mrsolve(data: Path, repeats: int, case: str) -> dict[str, Any]:
     """mrsolve's timings [s] and results."""
-    r: dict[str, Any] = {}
+    MODEL, MOTION, LOADS, T0, T1 = CASES[case]
+    r: dict[str, Any] = {"case": case}
     r["read_motion"], table = best_of(lambda: read_table(data / MOTION), repeats)
     r["read_loads"], loads = best_of(lambda: read_external_loads(data / LOADS), repeats)
     r["read_osim"], model = best_of(lambda: read_osim(data / MODEL), repeats)
@@ -138,12 +157,13 @@ def time_mrsolve(data: Path, repeats: int) -> dict[str, Any]:
     return r
 
 
-def profile_geometry(motion: Motion, n: int = 3, top: int = 15) -> str:
+def profile_geometry(motion: Motion, case: str, n: int = 3, top: int = 15) -> str:
     """cProfile of `n` geometry_tables calls, sorted by own time."""
+    _, _, _, t0, t1 = CASES[case]
     prof = cProfile.Profile()
     prof.enable()
     for _ in range(n):
-        geometry_tables(motion, T0, T1)
+        geometry_tables(motion, t0, t1)
     prof.disable()
     out = io.StringIO()
     pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(top)
@@ -207,6 +227,7 @@ def _quiet_stdout():
 
 def time_opensim(osim, data: Path, mr: dict[str, Any], repeats: int) -> dict[str, Any]:
     """OpenSim's timings [s] and results, on mrsolve's frames and inputs."""
+    MODEL, MOTION, LOADS, T0, T1 = CASES[mr["case"]]
     r: dict[str, Any] = {}
     model_file = str(data / MODEL)
 
@@ -246,6 +267,10 @@ def time_opensim(osim, data: Path, mr: dict[str, Any], repeats: int) -> dict[str
     id_model = osim.Model(model_file)
     for i in range(id_model.getMuscles().getSize()):
         id_model.getMuscles().get(i).set_appliesForce(False)
+    # Locked coordinates have no free state slot to find; the generalized
+    # forces are the same unlocked (the motion holds them at their values).
+    for i in range(id_model.getCoordinateSet().getSize()):
+        id_model.getCoordinateSet().get(i).set_locked(False)
     ext = osim.ExternalLoads(str(data / LOADS), True)
     ext.setDataFileName(str((data / LOADS).parent / ext.getDataFileName().strip()))
     id_model.addModelComponent(ext)
@@ -337,13 +362,22 @@ def report(mr: dict[str, Any], os_: dict[str, Any] | None) -> str:
         ok = "meets" if mr[key] <= TARGET else "MISSES"
         lines.append(f"mrsolve {what} {mr[key]:.3f} s {ok} the {TARGET:g} s target")
     if os_:
+        ratio = os_["geometry"] / mr["geometry"]
+        ok = "meets" if ratio >= SPEEDUP_TARGET else "MISSES"
+        lines.append(
+            f"geometry {ratio:.0f}x faster than OpenSim: {ok} the {SPEEDUP_TARGET:g}x target"
+        )
         geo = mr["geo"]
         length, speed, arm = os_["geo"]
+        finite = np.isfinite(geo.moment_arm) & np.isfinite(arm)
         lines.append(
             "mrsolve vs OpenSim, max |difference|: "
             f"l_MT {np.abs(geo.length - length).max():.2e} m, "
-            f"v_MT {np.abs(geo.velocity - speed).max():.2e} m/s, "
-            f"moment arms {np.abs(geo.moment_arm - arm).max():.2e} m, "
+            f"v_MT {np.abs(geo.velocity - speed).max():.2e} m/s (OpenSim's "
+            "getLengtheningSpeed projects like computeMomentArm; ours is dl_MT/dt), "
+            f"moment arms {np.abs(geo.moment_arm - arm)[finite].max():.2e} m (OpenSim's "
+            "computeMomentArm, which is not -dl/dq for some wrapped muscles: "
+            "benchmarks/opensim_moment_arms.md), "
             f"generalized forces {np.abs(mr['tau'].data - os_['tau']).max():.2e} N m or N "
             f"(largest {np.abs(os_['tau']).max():.0f})"
         )
@@ -373,6 +407,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile", action="store_true", help="cProfile mrsolve's geometry")
     parser.add_argument("--data", type=Path, default=None, help="shared data folder")
     parser.add_argument(
+        "--models", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}"
+    )
+    parser.add_argument(
         "--muscle-paths",
         type=Path,
         default=None,
@@ -382,31 +419,33 @@ def main(argv: list[str] | None = None) -> int:
     data = args.data or data_dir()
     warnings.simplefilter("ignore")
 
-    if args.muscle_paths is not None:
-        alternative = _load_module(args.muscle_paths)
-        reference = time_mrsolve(data, 1)["geo"]
-        with mock.patch.object(pipeline, "path_geometry", alternative.path_geometry):
-            mr = time_mrsolve(data, args.repeats)
-        diff = max(
-            float(np.abs(getattr(mr["geo"], k) - getattr(reference, k)).max())
-            for k in ("length", "velocity", "moment_arm")
-        )
-        print(
-            f"path_geometry from {args.muscle_paths}; max |difference| from the installed "
-            f"one's results: {diff:.3g}"
-        )
-    else:
-        mr = time_mrsolve(data, args.repeats)
     osim = None if args.no_opensim else _import_opensim()
-    os_ = time_opensim(osim, data, mr, args.opensim_repeats) if osim is not None else None
-    print(
-        f"gait2392, frames {T0} s to {T1} s; best of {args.repeats} (mrsolve), "
-        f"{args.opensim_repeats if os_ else 0} (OpenSim{'' if os_ else ': not run'})"
-    )
-    print(report(mr, os_))
-    if args.profile:
-        print()
-        print(profile_geometry(mr["motion"]))
+    for case in args.models.split(","):
+        if args.muscle_paths is not None:
+            alternative = _load_module(args.muscle_paths)
+            reference = time_mrsolve(data, 1, case)["geo"]
+            with mock.patch.object(pipeline, "path_geometry", alternative.path_geometry):
+                mr = time_mrsolve(data, args.repeats, case)
+            diff = max(
+                float(np.abs(getattr(mr["geo"], k) - getattr(reference, k)).max())
+                for k in ("length", "velocity", "moment_arm")
+            )
+            print(
+                f"path_geometry from {args.muscle_paths}; max |difference| from the installed "
+                f"one's results: {diff:.3g}"
+            )
+        else:
+            mr = time_mrsolve(data, args.repeats, case)
+        os_ = time_opensim(osim, data, mr, args.opensim_repeats) if osim is not None else None
+        _, _, _, t0, t1 = CASES[case]
+        print(
+            f"\n{case}, frames {t0} s to {t1} s; best of {args.repeats} (mrsolve), "
+            f"{args.opensim_repeats if os_ else 0} (OpenSim{'' if os_ else ': not run'})"
+        )
+        print(report(mr, os_))
+        if args.profile:
+            print()
+            print(profile_geometry(mr["motion"], case))
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 from mrsolve.models.commandline import add_flags, output_folder, report_written
@@ -16,15 +17,23 @@ def _motion(a: argparse.Namespace):
     return load_motion(a.model, a.ik, ignore_unsupported=a.ignore_unsupported)
 
 
-def _write(a: argparse.Namespace, tables: dict, started: float) -> int:
+def _write(a: argparse.Namespace, files: dict, started: float) -> int:
+    """Write tables (and text files, by name) into --out."""
+    from mrsolve.models.files import ensure_folder, write_atomic
+
     from .pipeline import write_tables
 
-    report_written(write_tables(a.out, tables), started)
+    tables = {k: v for k, v in files.items() if not isinstance(v, str)}
+    texts = {k: v for k, v in files.items() if isinstance(v, str)}
+    written = write_tables(a.out, tables)
+    written += [write_atomic(ensure_folder(a.out) / k, v) for k, v in texts.items()]
+    report_written(written, started)
     return 0
 
 
 def _geometry(a: argparse.Namespace) -> int:
     from .filtering import cutoff_frequency
+    from .path_switches import describe_switches, switch_report
     from .pipeline import geometry_files, geometry_tables
 
     started = time.perf_counter()
@@ -33,7 +42,13 @@ def _geometry(a: argparse.Namespace) -> int:
     motion = _motion(a)
     geo, times = geometry_tables(motion, a.t0, a.t1, cutoff)
     print(f"{len(times)} frames, {len(motion.model.muscles)} muscles")
-    return _write(a, geometry_files(motion, geo, times), started)
+    rows = describe_switches(geo.switches, times, motion.model.coordinate_names)
+    for line in switch_report(rows):
+        print(line)
+    files = geometry_files(motion, geo, times)
+    if rows:
+        files["path_switches.json"] = json.dumps(rows, indent=1) + "\n"
+    return _write(a, files, started)
 
 
 def _id(a: argparse.Namespace) -> int:

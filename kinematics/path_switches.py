@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 from mrsolve.models.model import Muscle
 
-__all__ = ["JUMP_FLOOR", "PathSwitch", "find_switches", "describe_switches"]
+__all__ = ["JUMP_FLOOR", "PathSwitch", "find_switches", "describe_switches", "switch_report"]
 
 SwitchKind = Literal["engage", "disengage", "segment", "side", "jump"]
 # A length jump smaller than this is not reported on its own [m].
@@ -141,5 +141,31 @@ def describe_switches(
                 "moment_arm_jump": float(s.moment_arm_jump[c]),
                 "coordinate": coordinates[c],
             }
+        )
+    return out
+
+
+_KINDS = {
+    "engage": "engages",
+    "disengage": "disengages",
+    "segment": "moves to another segment",
+    "side": "changes side",
+    "jump": "jumps",
+}
+
+
+def switch_report(rows: list[dict], count: int = 3) -> list[str]:
+    """One line for the number of switches, then the `count` with the
+    largest moment-arm jumps, one line each (rows of
+    :func:`describe_switches`)."""
+    if not rows:
+        return []
+    muscles = len({r["muscle"] for r in rows})
+    out = [f"path switches: {len(rows)} in {muscles} muscles (largest moment-arm jumps below)"]
+    for r in sorted(rows, key=lambda r: -abs(r["moment_arm_jump"]))[:count]:
+        out.append(
+            f"  {r['muscle']} over {r['wrap_object']} {_KINDS.get(r['kind'], r['kind'])} at "
+            f"{r['time']:.3f} s: length jump {1e3 * r['length_jump']:+.3g} mm, moment arm "
+            f"jump {1e3 * r['moment_arm_jump']:+.3g} mm about {r['coordinate']}"
         )
     return out

@@ -20,7 +20,7 @@ two separately).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ from .external_loads import read_external_loads
 from .filtering import cutoff_frequency
 from .inverse_dynamics import applied_loads, inverse_dynamics
 from .muscle_paths import path_geometry
+from .path_switches import describe_switches
 from .pipeline import Motion, coordinate_splines, generalized_force_label
 from .storage import read_table
 
@@ -51,6 +52,10 @@ class WindowData:
         moment_arm: (n, M, K) moment arms about the chosen coordinates [m]
             (or [-] about translational ones).
         torque: (n, K) generalized forces [N m or N].
+        switches: Where a wrapped path switches between frames
+            (:func:`~mrsolve.kinematics.path_switches.describe_switches` rows:
+            muscle, wrap object, kind, time, length and moment-arm jumps,
+            about the chosen coordinates).
     """
 
     times: np.ndarray
@@ -60,6 +65,7 @@ class WindowData:
     velocity: np.ndarray
     moment_arm: np.ndarray
     torque: np.ndarray
+    switches: tuple[dict, ...] = ()
 
 
 def window_data(
@@ -134,6 +140,7 @@ def window_data(
         torque = onto_free[:, [free.index(c) for c in coordinates]]
     else:
         torque = torque[:, ci]
+    switches = [replace(s, moment_arm_jump=s.moment_arm_jump[ci]) for s in geo.switches]
     return WindowData(
         times,
         model.muscle_names,
@@ -142,6 +149,7 @@ def window_data(
         geo.velocity,
         geo.moment_arm[:, :, ci],
         torque,
+        tuple(describe_switches(tuple(switches), times, tuple(coordinates))),
     )
 
 

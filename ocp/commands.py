@@ -56,11 +56,15 @@ def _spec(a: argparse.Namespace):
 
 
 def _describe(problem) -> None:
+    from mrsolve.kinematics.path_switches import switch_report
+
     print(
         f"problem: {problem.n_muscles} muscles, {problem.n_coordinates} coordinates "
         f"({', '.join(problem.coordinates)}), {problem.t0} s to {problem.t1} s "
         f"(solved {problem.solve_t0:.4f} s to {problem.solve_t1:.4f} s)"
     )
+    for line in switch_report(list(problem.path_switches)):
+        print(line)
 
 
 def _solver_options(a: argparse.Namespace, **changes):

@@ -102,6 +102,7 @@ def problem_record(problem: MuscleRedundancyProblem) -> dict:
         "t1": problem.t1,
         "solved_t0": problem.solve_t0,
         "solved_t1": problem.solve_t1,
+        "path_switches": list(problem.path_switches),
     }
 
 

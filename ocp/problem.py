@@ -277,6 +277,9 @@ class MuscleRedundancyProblem:
         muscle_bounds: Bounds of single muscles that replace `bounds`':
             {muscle: {part: (min, max)}} (e.g. widened where the problem
             could not be feasible, :mod:`mrsolve.ocp.feasibility`).
+        path_switches: Where the paths of the problem's muscles switch
+            (a wrap engages, disengages or changes side) in the data, as
+            :class:`~mrsolve.kinematics.window.WindowData` lists them.
     """
 
     muscles: MuscleParameters
@@ -291,6 +294,7 @@ class MuscleRedundancyProblem:
     spec: ProblemSpec | None = None
     solved: tuple[float, float] | None = None
     muscle_bounds: dict | None = None
+    path_switches: tuple[dict, ...] = ()
 
     @property
     def n_muscles(self) -> int:
@@ -374,4 +378,5 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
         tendon_force_scale=float(spec.tendon_force_scale),
         bounds=spec.bounds,
         spec=spec,
+        path_switches=tuple(s for s in window.switches if s["muscle"] in names),
     )
