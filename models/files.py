@@ -95,6 +95,7 @@ def replace_folder(
     try:
         os.chmod(staging, 0o777 & ~_umask())
         for name, content in files.items():
+            (staging / name).parent.mkdir(parents=True, exist_ok=True)
             write_atomic(staging / name, content)
         if out.exists():
             old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.old."))

@@ -97,8 +97,14 @@ def _solve(a: argparse.Namespace) -> int:
     sol = solve(
         problem, formulation=a.formulation, transcription=tr, guess=a.guess, options=options
     )
-    for p in write_solution(out, sol):
+    written = write_solution(out, sol)
+    for p in written:
         print(f"wrote {p}")
+    if not sol.converged:
+        print(f"{sol.status}: the largest violations and active bounds of the last iterate:")
+        for line in sol.diagnosis.lines(3):
+            print(f"  {line}")
+        print(f"its iterate is in {out / 'failed_iterate'} (summary.json lists more)")
     blocks = f" (blocks: {'+'.join(str(b.iterations) for b in sol.blocks)})" if sol.blocks else ""
     print(
         f"formulation {a.formulation}, {a.transcription} {a.intervals} intervals, guess {a.guess}: "

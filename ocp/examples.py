@@ -103,7 +103,7 @@ EXAMPLES: dict[str, Example] = {
         "grf_walk.xml",
         0.268,
         1.412,
-        RIGHT_LEG + tuple(c.replace("_r", "_l") for c in RIGHT_LEG),
+        RIGHT_LEG + tuple(c.removesuffix("_r") + "_l" for c in RIGHT_LEG),
     ),
     # The arm's elbow flexion (cylinders and ellipsoids; no external loads).
     "arm26": Example(

@@ -17,6 +17,11 @@ A folder holds OpenSim ``.sto`` tables and ``summary.json``, whose
   times, ``blocks``), plus ``muscles``, ``coordinates``, ``t0``, ``t1``,
   ``solved_t0``, ``solved_t1``.
 
+A solve that did not converge writes no result files: its last iterate
+goes under ``failed_iterate/`` (the same tables), and ``summary.json``
+says why (``diagnosis``: the largest constraint violations and the active
+bounds at that iterate, :mod:`mrsolve.ocp.diagnostics`).
+
 A solve replaces the whole folder (:func:`mrsolve.models.files.replace_folder`):
 nothing of an earlier solve stays behind, an interrupted one leaves the old
 results whole, and a folder that is not an output folder is never
@@ -63,6 +68,8 @@ __all__ = [
 SCHEMA = "mrsolve-output"
 VERSION = 1
 SUMMARY = "summary.json"
+#: Where a failed solve's last iterate goes (never under a result's names).
+FAILED_ITERATE = "failed_iterate"
 
 #: Tables a folder may hold, by name without ``.sto``.
 TABLES = (
@@ -216,10 +223,15 @@ def check_output_folder(folder: str | Path) -> Path:
 
 def write_solution(folder: str | Path, sol: Solution, extra: dict | None = None) -> list[Path]:
     """Write a solution's tables and ``summary.json`` (with `extra` entries)
-    as the whole content of `folder`."""
+    as the whole content of `folder`; a solve that did not converge writes
+    its iterate under ``failed_iterate/`` and its diagnosis in the summary."""
     out = Path(folder)
-    files = _files(out, solution_tables(sol), {**solution_summary(sol), **(extra or {})})
-    return replace_folder(out, files, is_output_folder)
+    summary = {**solution_summary(sol), **(extra or {})}
+    tables = solution_tables(sol)
+    if not sol.converged:
+        summary["diagnosis"] = sol.diagnosis.to_json()
+        tables = {f"{FAILED_ITERATE}/{name}": t for name, t in tables.items()}
+    return replace_folder(out, _files(out, tables, summary), is_output_folder)
 
 
 def write_static(
@@ -289,7 +301,8 @@ class Result:
     @property
     def label(self) -> str:
         """A short name for legends: the formulation and transcription, or
-        ``static optimization``, with the folder name."""
+        ``static optimization``, with the folder name, and whether it did not
+        converge."""
         s = self.summary
         if self.is_static:
             what = "static optimization"
@@ -298,7 +311,8 @@ class Result:
             what = f"formulation {s['formulation']}, {tr} {n}"
         else:
             what = "solution"
-        return f"{what} ({self.folder.name})"
+        failed = "" if self.converged else f", NOT CONVERGED: {self.status}"
+        return f"{what} ({self.folder.name}{failed})"
 
     def spec(self) -> ProblemSpec:
         """The problem's files and settings (DataFileError when the summary
@@ -343,13 +357,14 @@ def read_result(folder: str | Path) -> Result:
     if not out.is_dir():
         raise DataFileError(str(out), "no such folder (give a solve's output folder)")
     summary = _read_summary(out / SUMMARY)
-    if not (out / "activations.sto").is_file():
+    where = out if summary.get("converged", True) else out / FAILED_ITERATE
+    if not (where / "activations.sto").is_file():
         raise DataFileError(
-            str(out / "activations.sto"), "not found: is this a solve's output folder?"
+            str(where / "activations.sto"), "not found: is this a solve's output folder?"
         )
     tables = {}
     for name in TABLES:
-        p = out / f"{name}.sto"
+        p = where / f"{name}.sto"
         if p.is_file():
             tables[name] = read_table(p)
     return Result(out, summary, tables)

@@ -5,6 +5,7 @@ and the quantities users want at the mesh points of the reported window.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from mrsolve.muscles import equilibrium
@@ -74,6 +75,14 @@ class Solution:
     @property
     def converged(self) -> bool:
         return self.status in SUCCESS
+
+    @cached_property
+    def diagnosis(self):
+        """The largest constraint violations and active bounds of this
+        iterate (:func:`mrsolve.ocp.diagnostics.diagnose`)."""
+        from .diagnostics import diagnose
+
+        return diagnose(self)
 
     @property
     def problem(self):
