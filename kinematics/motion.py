@@ -11,6 +11,8 @@ a clamped coordinate is clipped to its range.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.model import Model
@@ -21,21 +23,46 @@ from .storage import Table
 __all__ = ["coordinate_values", "check_motion"]
 
 
+def _listed(names: list[str]) -> str:
+    return f"{', '.join(names[:5])}{' ...' if len(names) > 5 else ''}"
+
+
 def check_motion(model: Model, table: Table) -> None:
-    """Refuse a motion whose columns are not the model's coordinates, or that
-    holds non-finite values."""
+    """Check that a motion fits the model. Columns for coordinates the model
+    lacks (a model of another version: arms, knee rotations) are ignored with
+    a warning naming them, and so are the model's coordinates the file lacks
+    (they keep their default values); both at once look like a renamed
+    column and are refused, as are a file naming none of the model's
+    coordinates and non-finite values (DataFileError)."""
     names = set(model.coordinate_names)
     unknown = [lab for lab in table.labels if lab not in names]
     where = table.source or "motion"
-    if unknown:
-        raise DataFileError(
-            where,
-            f"columns {', '.join(unknown[:5])}{' ...' if len(unknown) > 5 else ''} are not "
-            f"coordinates of model {model.name!r} (its coordinates: "
-            f"{', '.join(model.coordinate_names)})",
-        )
     if not any(lab in names for lab in table.labels):
         raise DataFileError(where, f"no column names a coordinate of model {model.name!r}")
+    set_elsewhere = {k.dependent for k in model.couplers}
+    missing = [
+        c.name
+        for c in model.coordinates
+        if c.name not in table.labels and not c.locked and c.name not in set_elsewhere
+    ]
+    if unknown and missing:
+        raise DataFileError(
+            where,
+            f"columns {_listed(unknown)} are not coordinates of model {model.name!r}, and "
+            f"its coordinates {_listed(missing)} are not in the file (renamed columns?)",
+        )
+    if unknown:
+        warnings.warn(
+            f"{where}: columns {_listed(unknown)} are not coordinates of model "
+            f"{model.name!r}; ignored",
+            stacklevel=4,
+        )
+    if missing:
+        warnings.warn(
+            f"{where}: coordinates {_listed(missing)} of model {model.name!r} are not in the "
+            "file; held at their default values",
+            stacklevel=4,
+        )
     bad = np.argwhere(~np.isfinite(table.data))
     if bad.size:
         r, c = bad[0]

@@ -16,7 +16,7 @@ from mrsolve.models.osim import read_osim
 from .external_loads import read_external_loads
 from .filtering import prepare_coordinates
 from .inverse_dynamics import applied_loads, inverse_dynamics
-from .motion import check_motion, coordinate_values
+from .motion import coordinate_values
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry
 from .skeleton import Skeleton
 from .storage import Table, read_table, write_sto
@@ -77,8 +77,8 @@ def load_motion(
     """Read a model and a motion (`.mot`/`.sto`) and check they fit."""
     model = read_osim(model_path, ignore_unsupported=ignore_unsupported)
     table = read_table(motion_path)
-    check_motion(model, table)
-    return Motion(model, Skeleton.from_model(model), table, coordinate_values(model, table))
+    q = coordinate_values(model, table)  # checks that they fit
+    return Motion(model, Skeleton.from_model(model), table, q)
 
 
 def coordinate_splines(motion: Motion, cutoff_hz: float | None):

@@ -380,7 +380,8 @@ def test_column_not_a_coordinate(capsys, case: Case) -> None:
             case.argv(command),
             case.ik,
             "knee_angle_x",
-            "not coordinates of model 'walk_subject01'",
+            "not coordinates of model 'walk_subject01', and its coordinates knee_angle_r "
+            "are not in the file",
             error=DataFileError,
         )
 
