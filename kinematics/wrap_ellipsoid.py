@@ -64,13 +64,17 @@ _FAN_SAMPLES = 300  # the fan samples the chord at i / 300, i = 1..298
 _SEGMENT_LENGTH = 0.001  # polyline step [m]
 _MAX_SEGMENTS = 499
 _ROUNDOFF = 2e-13  # EQUAL_WITHIN_ERROR: a coordinate this close to 0 is on a principal plane
-# Newton on the closest-point polynomial: OpenSim stops at |f| < 1e-9 after
-# at most 64 steps; continuing Newton from there polishes the same root to
-# rounding, which the derivatives (implicit function theorem) need. Near a
-# principal plane an inside point's polynomial has two close roots, where
-# Newton converges slowly (halving the distance) before it converges fast.
+# Newton on the closest-point polynomial: OpenSim stops at |f| < 1e-9, after
+# at most 64 evaluations. That is kept (not polished to the root): for a
+# point inside the ellipsoid near a principal plane the polynomial has two
+# close roots, Newton creeps towards them, and OpenSim's closest point
+# stops well off the surface; the wrapping plane follows it.
 _NEWTON_STOP = 1e-9
 _NEWTON_STEPS = 64
+# The fan's 298 closest points are polished to their roots, though: each
+# truncation makes the length jump (by ~1e-8 m) where its step count
+# changes, and their mean moves OpenSim's plane by less than 1e-6 m.
+# Newton from OpenSim's stop converges slowly between close roots.
 _POLISH_STEPS = 60
 # Segments processed together (bounds the fan's arrays: K x chunk x 298 x 3).
 _CHUNK = 64
@@ -163,80 +167,96 @@ def _crosses(P, S, a) -> np.ndarray:
 # ---- closest surface points -------------------------------------------------------------
 
 
-def _newton_closest(c: np.ndarray, a2: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Root t of Eberly's polynomial f(t) = prod P_i^2 - sum_i c_i prod_{j!=i} P_j^2,
-    P_i = t + a_i^2, c_i = a_i^2 u_i^2, by Newton from `t`: OpenSim's
-    iteration (each point stops at |f| < 1e-9), then polished to rounding.
-    c: (m, d); a2: (d,); t: (m,)."""
-    t = t.copy()
-    live = np.arange(t.size)
-    for _ in range(_NEWTON_STEPS):
+def _newton_closest(c, a2: np.ndarray, t, polish: bool):
+    """The t at which OpenSim takes the closest point: Newton from `t` on
+    Eberly's polynomial f(t) = prod P_i^2 - sum_i c_i prod_{j!=i} P_j^2,
+    P_i = t + a_i^2, c_i = a_i^2 u_i^2, each point stopping once
+    |f| < 1e-9, at most 64 evaluations (then the last t evaluated); with
+    `polish` (arrays only), Newton goes on to the root. c: (m, d), t: (m,),
+    arrays or Duals (then the iterations carry the derivatives); a2: (d,)."""
+    live = np.arange(t.shape[0])
+    for it in range(_NEWTON_STEPS):
         f, fp = _closest_polynomial(t[live], c[live], a2)
-        moving = np.abs(f) >= _NEWTON_STOP
+        moving = np.abs(_values(f)) >= _NEWTON_STOP
         live, f, fp = live[moving], f[moving], fp[moving]
+        if live.size == 0 or it == _NEWTON_STEPS - 1:
+            break
+        t = _replace(t, live, t[live] - f / fp)
+    live = np.arange(t.shape[0]) if polish else live[:0]
+    for _ in range(_POLISH_STEPS):
         if live.size == 0:
             break
-        t[live] -= f / np.where(fp != 0, fp, 1.0)
-    live = np.arange(t.size)
-    for _ in range(_POLISH_STEPS):
         f, fp = _closest_polynomial(t[live], c[live], a2)
         step = np.where(fp != 0, f / np.where(fp != 0, fp, 1.0), 0.0)
         t[live] -= step
         live = live[np.abs(step) > 4.0 * np.finfo(float).eps * (1.0 + np.abs(t[live]))]
-        if live.size == 0:
-            break
+    return t
+
+
+def _values(x) -> np.ndarray:
+    return x.value if isinstance(x, Dual) else x
+
+
+def _replace(t, rows: np.ndarray, new):
+    """A copy of `t` (array or Dual) with `rows` set to `new`."""
+    if isinstance(t, Dual):
+        return t.put(rows, new)
+    t = t.copy()
+    t[rows] = new
     return t
 
 
 def _closest_polynomial(t, c, a2):
-    """f(t) and f'(t) of :func:`_newton_closest` (values), for d = 2 or 3."""
-    P = t[:, None] + a2  # (m, d)
+    """f(t) and f'(t) of :func:`_newton_closest`, for d = 2 or 3 (arrays
+    or Duals)."""
     if a2.size == 2:
-        p, q = P[:, 0], P[:, 1]
+        p, q = t + a2[0], t + a2[1]
         cp, cq = c[:, 0], c[:, 1]
-        f = (p * q) ** 2 - cp * q * q - cq * p * p
-        fp = 2.0 * (p * q * (p + q) - cp * q - cq * p)
+        pq = p * q
+        f = pq * pq - cp * q * q - cq * p * p
+        fp = (pq * (p + q) - cp * q - cq * p) * 2.0
         return f, fp
-    p, q, r = P[:, 0], P[:, 1], P[:, 2]
+    p, q, r = t + a2[0], t + a2[1], t + a2[2]
     cp, cq, cr = c[:, 0], c[:, 1], c[:, 2]
     pq, pr, qr = p * q, p * r, q * r
-    f = (pq * r) ** 2 - cp * qr * qr - cq * pr * pr - cr * pq * pq
-    fp = 2.0 * (pq * r * (qr + pr + pq) - cp * qr * (q + r) - cq * pr * (p + r) - cr * pq * (p + q))
+    pqr = pq * r
+    f = pqr * pqr - cp * qr * qr - cq * pr * pr - cr * pq * pq
+    fp = (pqr * (qr + pr + pq) - cp * qr * (q + r) - cq * pr * (p + r) - cr * pq * (p + q)) * 2.0
     return f, fp
 
 
-def _closest_general(a: np.ndarray, q: Dual) -> Dual:
+def _closest_general(a: np.ndarray, q: Dual, polish: bool = False) -> Dual:
     """The closest point on the ellipsoid (or ellipse) with semi-axes `a`
     (d,) to points `q` (m, d), by Eberly's method as OpenSim: Newton on
-    t from 0 inside, from max(a) |q| outside; x_i = a_i^2 u_i / (t + a_i^2)."""
+    t from 0 inside, from max(a) |q| outside; x_i = a_i^2 u_i / (t + a_i^2).
+
+    OpenSim's truncated Newton is followed in Dual arithmetic (its t is
+    not quite a root, so the derivatives are those of its iterations);
+    polished roots get theirs from the implicit function theorem."""
     u = q.value
     a2 = a * a
     inside = ((u / a) ** 2).sum(-1) < 1.0
-    t0 = np.where(inside, 0.0, a.max() * np.sqrt((u * u).sum(-1)))
-    t = _newton_closest(a2 * u * u, a2, t0)
-    P = t[..., None] + a2
-
-    def residual(_t):
-        c = (q * q) * a2  # Dual (m, d)
-        P2 = P * P
-        f = np.prod(P2, axis=-1)
-        for i in range(a.size):
-            f = f - c[..., i] * np.prod(np.delete(P2, i, axis=-1), axis=-1)
-        return f
-
-    _, slope = _closest_polynomial(t, a2 * u * u, a2)
-    td = dual.implicit_root(t, residual, slope)
-    Pd = td[..., None] + a2
-    return q * a2 / Pd
+    c = (q * q) * a2
+    if polish:
+        t0 = np.where(inside, 0.0, a.max() * np.sqrt((u * u).sum(-1)))
+        t = _newton_closest(c.value, a2, t0, polish)
+        f, slope = _closest_polynomial(t, c, a2)
+        td = Dual(t, -f.grad / slope.value)
+    else:
+        t0 = dual.where(inside, 0.0, dual.norm(q) * a.max())
+        td = _newton_closest(c, a2, t0, polish)
+    return q * a2 / (td[..., None] + a2)
 
 
-def _closest_ellipse(a: float, b: float, u: Dual, v: Dual) -> tuple[Dual, Dual]:
+def _closest_ellipse(
+    a: float, b: float, u: Dual, v: Dual, polish: bool = False
+) -> tuple[Dual, Dual]:
     """Closest point (x, y) on the ellipse (x/a)^2 + (y/b)^2 = 1 to (u, v),
     with OpenSim's special cases for points on an axis (closestPointToEllipse)."""
     uv, vv = u.value, v.value
     near_u = np.abs(uv) <= _ROUNDOFF
     near_v = np.abs(vv) <= _ROUNDOFF
-    gen_x, gen_y = _split(_closest_general(np.array([a, b]), dual.stack([u, v])))
+    gen_x, gen_y = _split(_closest_general(np.array([a, b]), dual.stack([u, v]), polish))
     x, y = gen_x, gen_y
     # On the v axis (u ~ 0): the nearer vertex, or for a flat ellipse the
     # off-axis solution y = b^2 v / (b^2 - a^2) (x taken positive, as OpenSim).
@@ -274,16 +294,16 @@ def _split(q: Dual) -> tuple[Dual, Dual]:
 _SECTION_AXES = ((1, 2), (2, 0), (0, 1))
 
 
-def _closest_in_section(a: np.ndarray, q: Dual, axis: int) -> Dual:
+def _closest_in_section(a: np.ndarray, q: Dual, axis: int, polish: bool = False) -> Dual:
     """Closest point to `q` (m, 3) within the principal section x_axis = q_axis."""
     j, k = _SECTION_AXES[axis]
-    xj, xk = _closest_ellipse(float(a[j]), float(a[k]), q[..., j], q[..., k])
+    xj, xk = _closest_ellipse(float(a[j]), float(a[k]), q[..., j], q[..., k], polish)
     comps = [None, None, None]
     comps[axis], comps[j], comps[k] = q[..., axis], xj, xk
     return dual.stack(comps)
 
 
-def _closest(a: np.ndarray, radii: np.ndarray, q: Dual, axis=None) -> Dual:
+def _closest(a: np.ndarray, radii: np.ndarray, q: Dual, axis=None, polish: bool = False) -> Dual:
     """OpenSim's findClosestPoint on the (scaled) ellipsoid `a` for points
     `q` (..., 3): within principal section `axis` ((...,) ints) when given,
     else within the section of a principal plane the point lies on (the
@@ -298,15 +318,15 @@ def _closest(a: np.ndarray, radii: np.ndarray, q: Dual, axis=None) -> Dual:
         axis = np.broadcast_to(axis, shape).reshape(-1)
     general = axis < 0
     if general.all():
-        out = _closest_general(a, flat)
+        out = _closest_general(a, flat, polish)
     else:
         out = Dual(np.zeros_like(flat.value), np.zeros_like(flat.grad))
         if general.any():
-            out = out.put(general, _closest_general(a, flat[general]))
+            out = out.put(general, _closest_general(a, flat[general], polish))
     for i in range(3):
         sel = axis == i
         if sel.any():
-            out = out.put(sel, _closest_in_section(a, flat[sel], i))
+            out = out.put(sel, _closest_in_section(a, flat[sel], i, polish))
     return Dual(out.value.reshape(*shape, 3), out.grad.reshape(out.grad.shape[0], *shape, 3))
 
 
@@ -402,7 +422,7 @@ def _fan_point(a, radii, ri1, chord, mid) -> Dual:
     surface points, projected onto the surface."""
     frac = np.arange(1, _FAN_SAMPLES - 1) / _FAN_SAMPLES
     q = ri1[:, None, :] + chord[:, None, :] * frac[None, :, None]
-    blades = dual.normalize(_closest(a, radii, q) - q)
+    blades = dual.normalize(_closest(a, radii, q, polish=True) - q)
     mean = dual.normalize(blades.sum(-2))
     return _closest(a, radii, mid + mean)
 

@@ -3,17 +3,17 @@
 Run as a script, in a process that has not imported casadi (the opensim and
 casadi wheels conflict): ``python opensim_segment_worker.py IN.json OUT.json``.
 
-IN.json: ``{"object": {"type": "ellipsoid", "dimensions": [a, b, c]} or
-{"type": "torus", "inner_radius": r, "outer_radius": R}, "quadrant": "all"
-| "+x" | ..., "method": "hybrid" | "midpoint" | "axial", "p": [[x, y, z],
-...], "s": [...]}``, points in ground, where the wrap object sits at the
-origin with ground's axes.
+IN.json: a list of jobs ``{"object": {"type": "ellipsoid", "dimensions":
+[a, b, c]} or {"type": "torus", "inner_radius": r, "outer_radius": R},
+"quadrant": "all" | "+x" | ..., "method": "hybrid" | "midpoint" | "axial",
+"p": [[x, y, z], ...], "s": [...]}``, points in ground, where the wrap
+object sits at the origin with ground's axes.
 
-The model: the wrap object on ground, two bodies on FreeJoints whose origins
-carry the path's two points, so any segment is reached by setting the six
-translations. OUT.json: per segment ``length`` (GeometryPath::getLength
-[m]) and ``points`` (the current path: the two end points and, when it
-wraps, the tangent points r1, r2 in between [m]).
+Per job a model: the wrap object on ground, two bodies on FreeJoints whose
+origins carry the path's two points, so any segment is reached by setting
+the six translations. OUT.json: per job, per segment ``length``
+(GeometryPath::getLength [m]) and ``points`` (the current path: the two end
+points and, when it wraps, the tangent points r1, r2 in between [m]).
 """
 
 import json
@@ -38,7 +38,14 @@ def _wrap_object(spec):
 
 def main(src: str, dst: str) -> None:
     with open(src) as f:
-        job = json.load(f)
+        jobs = json.load(f)
+    osim.Logger.setLevelString("error")
+    out = [_run(job) for job in jobs]
+    with open(dst, "w") as f:
+        json.dump(out, f)
+
+
+def _run(job) -> list:
     model = osim.Model()
     ground = model.getGround()
     bodies = []
@@ -86,8 +93,7 @@ def main(src: str, dst: str) -> None:
                 loc = point.getParentFrame().findStationLocationInGround(state, loc)
             points.append([loc.get(i) for i in range(3)])
         out.append({"length": path.getLength(state), "points": points})
-    with open(dst, "w") as f:
-        json.dump(out, f)
+    return out
 
 
 if __name__ == "__main__":

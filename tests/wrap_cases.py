@@ -1,0 +1,137 @@
+"""What the ellipsoid and torus wrapping tests share: the hand-written elbow
+models (tests/data/wrap_ellipsoid.osim, wrap_torus.osim), random segments,
+OpenSim 4.6 run in processes of their own, and the central differences of a
+wrapped segment's length."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mrsolve.kinematics.muscle_paths import body_kinematics, path_points
+from mrsolve.kinematics.skeleton import Skeleton
+from mrsolve.models.model import Model
+from mrsolve.models.osim import read_osim
+
+HERE = Path(__file__).parent
+DATA = HERE / "data"
+MODEL_WORKER = HERE / "opensim_worker.py"
+SEGMENT_WORKER = HERE / "opensim_segment_worker.py"
+
+needs_opensim = pytest.mark.skipif(
+    importlib.util.find_spec("opensim") is None,
+    reason="the opensim package (4.6) is not installed: no OpenSim to compare with",
+)
+
+# The elbow models turn about ground z through the origin (see their headers).
+JOINT_AXIS = np.array([0.0, 0.0, 1.0])
+
+
+@cache
+def elbow(name: str) -> tuple[Model, Skeleton]:
+    model = read_osim(DATA / name)
+    return model, Skeleton.from_model(model)
+
+
+@dataclass(frozen=True)
+class ElbowSegments:
+    """A two-point muscle of an elbow model at angles `theta` (n,) [rad], in
+    its wrap object's frame: ends p, s (n, 3) [m] and ds/dtheta (n, 3)
+    [m/rad] (the origin is on ground: dp/dtheta = 0)."""
+
+    theta: np.ndarray
+    p: np.ndarray
+    s: np.ndarray
+    ds_dtheta: np.ndarray
+    obj: object
+    method: str
+
+
+def elbow_segments(model_name: str, muscle: str, theta: np.ndarray) -> ElbowSegments:
+    model, skel = elbow(model_name)
+    q = np.asarray(theta, dtype=float).reshape(-1, 1)
+    m = model.muscle(muscle)
+    (wrap,) = m.wraps
+    obj = next(o for o in model.wrap_objects if o.name == wrap.wrap_object)
+    assert obj.body == "ground", "the elbow models' wrap objects are on ground"
+    pts = path_points(skel, q, muscles=(muscle,), kinematics=body_kinematics(skel, q, False))
+    x = np.array([frame[0] for frame in pts])  # (n, 2, 3) in ground
+    rot, origin = obj.frame.rotation, obj.frame.translation
+    to_frame = lambda v: (v - origin) @ rot  # noqa: E731  (R^T (v - o), row-wise)
+    ds = np.cross(JOINT_AXIS, x[:, 1]) @ rot
+    return ElbowSegments(q[:, 0], to_frame(x[:, 0]), to_frame(x[:, 1]), ds, obj, wrap.method)
+
+
+def random_segments(rng, n: int, near: float, far: tuple[float, float]):
+    """n segments through a region of size `near` about the origin, ends at
+    distances `far` (min, max) from it in opposite directions [m]."""
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    off = rng.normal(size=(n, 3)) * near
+    p = off + rng.uniform(*far, size=(n, 1)) * d
+    s = off - rng.uniform(*far, size=(n, 1)) * d
+    return p, s
+
+
+def path_length(p, s, w) -> float:
+    """The wrapped segment's length |p - r1| + arc + |r2 - s|, or |p - s|
+    without tangent points [m]."""
+    if w.status in ("wrapped", "mandatory") and not np.isnan(w.r1).any():
+        return float(np.linalg.norm(p - w.r1) + w.length + np.linalg.norm(w.r2 - s))
+    return float(np.linalg.norm(p - s))
+
+
+def perturbed(p, s, step: float):
+    """The 12 (p, s) pairs central differences evaluate: +step then -step
+    along each coordinate of p, then of s."""
+    pairs = []
+    for k in range(6):
+        dp, ds = np.zeros(3), np.zeros(3)
+        (dp if k < 3 else ds)[k % 3] = step
+        pairs += [(p + dp, s + ds), (p - dp, s - ds)]
+    return pairs
+
+
+def central_differences(length, p, s, step: float) -> np.ndarray:
+    """(6,) central differences of length(p, s) w.r.t. p then s [-]."""
+    values = np.array([length(a, b) for a, b in perturbed(p, s, step)]).reshape(6, 2)
+    return (values[:, 0] - values[:, 1]) / (2.0 * step)
+
+
+def run_opensim(script: Path, args: list, payload, tmp_path: Path, tag: str):
+    """Run an OpenSim worker script on `payload` (JSON) in a fresh process;
+    its JSON answer."""
+    src, dst = tmp_path / f"{tag}_in.json", tmp_path / f"{tag}_out.json"
+    src.write_text(json.dumps(payload))
+    done = subprocess.run(
+        [sys.executable, str(script), *map(str, args), str(src), str(dst)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, f"{script.name} failed:\n{done.stderr[-3000:]}"
+    return json.loads(dst.read_text())
+
+
+def opensim_elbow_lengths(model_name: str, theta: np.ndarray, tmp_path: Path) -> dict:
+    """OpenSim's muscle lengths of an elbow model at angles `theta`: muscle
+    name -> (n,) [m]."""
+    poses = {"coordinates": ["elbow_angle"], "poses": [[float(t)] for t in theta]}
+    out = run_opensim(MODEL_WORKER, [DATA / model_name], poses, tmp_path, model_name)
+    lengths = np.array(out["length"])
+    return {m: lengths[:, i] for i, m in enumerate(out["muscles"])}
+
+
+def quadrant_name(quadrant) -> str:
+    """OpenSim's spelling of a quadrant ("all", (0, 1) -> "+x", ...)."""
+    if quadrant == "all":
+        return "all"
+    axis, sign = quadrant
+    return ("+" if sign > 0 else "-") + "xyz"[axis]
