@@ -54,7 +54,7 @@ _MAX_EVALUATIONS = 500
 _STEP_FACTOR = 0.2
 # Newton steps that polish lmdif's answer to the root (and, in complex
 # arithmetic, give its derivative exactly).
-_POLISH_STEPS = 6
+_POLISH_STEPS = 4
 
 
 def wrap_torus(
@@ -207,8 +207,9 @@ def _line_point_near_circle(start, end, radius):
     at_root = np.abs(res) <= 1e-6 * (1.0 + np.abs(slope) * (1.0 + np.abs(np.real(u))))
     for _ in range(_POLISH_STEPS):
         res, slope = _residual(u, start, n, radius)
-        curve = _slope_derivative(u, start, n, radius)
-        step = np.where(at_root, res / slope, slope / curve)
+        step = res / slope
+        if not at_root.all():
+            step = np.where(at_root, step, slope / _slope_derivative(u, start, n, radius))
         u = u - np.where(np.isfinite(np.real(step)), step, 0.0)
     return start + u[:, None] * n
 
