@@ -43,10 +43,14 @@ LENGTH_TOL = 1e-4
 MOMENT_ARM_TOL = 1e-3
 MA_STEP = 1e-4
 # Complex-step gradients against central differences of the same function
-# [-]: lengths ~0.3 m, step 1e-7 m: rounding ~1e-16 * 0.3 / 1e-7 = 3e-10,
-# truncation ~h^2 / r^2 ~ 1e-10; measured: below 1e-8.
-FD_STEP = 1e-7
-FD_TOL = 2e-8
+# [-], Richardson-extrapolated from steps FD_STEP and FD_STEP / 4 (their
+# h^2 errors cancel): lengths ~0.3 m, so rounding ~2e-16 * 0.3 / 1e-7 =
+# 6e-10. Where the two quotients differ by more than ROUGH_TOL (far beyond an
+# h^2 error), the several-wraps refinement changed its number of slides
+# within the step: a kink, skipped (an h^2 error here is below 1e-6).
+FD_STEP = 4e-7
+FD_TOL = 1e-8
+ROUGH_TOL = 1e-5
 # The same geometry in real and in complex (complex-step) arithmetic [m].
 GEOMETRY_TOL = 1e-12
 
@@ -147,21 +151,21 @@ def test_gradients_match_central_differences(quadrant, several_wraps):
     def length(a, b):
         return path_length(a, b, wrap_torus(obj, a, b, several_wraps=several_wraps))
 
-    checked = 0
+    checked = rough = 0
     for a, b in zip(p, s, strict=True):
         w = wrap_torus(obj, a, b, several_wraps=several_wraps)
         if not tangent_points(w):
             continue
         fd = central_differences(length, a, b, FD_STEP)
-        if (
-            several_wraps
-            and np.abs(fd - central_differences(length, a, b, FD_STEP / 4)).max() > 1e-7
-        ):
-            # The refinement's step count changed within the step (a kink).
+        fd_fine = central_differences(length, a, b, FD_STEP / 4)
+        if np.abs(fd - fd_fine).max() > ROUGH_TOL:
+            rough += 1
             continue
         checked += 1
-        assert np.abs(np.r_[w.dlength_dp, w.dlength_ds] - fd).max() < FD_TOL
+        extrapolated = fd_fine + (fd_fine - fd) / 15.0
+        assert np.abs(np.r_[w.dlength_dp, w.dlength_ds] - extrapolated).max() < FD_TOL
     assert checked >= 8
+    assert rough == 0 or several_wraps
 
 
 def test_statuses():
