@@ -73,6 +73,8 @@ class Dual:
             v = self.value + other.value
             return Dual(v, _grad(self, v.ndim) + _grad(other, v.ndim))
         v = self.value + other
+        if v.shape == self.value.shape:
+            return Dual(v, self.grad)
         return Dual(v, np.broadcast_to(_grad(self, v.ndim), (self.k, *v.shape)))
 
     __radd__ = __add__
@@ -155,7 +157,7 @@ def variables(*arrays: np.ndarray) -> tuple[Dual, ...]:
 def _grad(d: Dual, ndim: int) -> np.ndarray:
     """d's derivatives shaped to broadcast against values of `ndim` axes (the
     input axis stays first: missing value axes are inserted after it)."""
-    missing = ndim - d.value.ndim
+    missing = ndim - d.grad.ndim + 1
     if missing <= 0:
         return d.grad
     return d.grad.reshape((d.k,) + (1,) * missing + d.value.shape)

@@ -14,31 +14,43 @@ OpenSim's algorithm (``WrapEllipsoid::wrapLine``), in coordinates scaled by
    section, to the chord's crossing of the principal plane most normal to
    the segment; ``hybrid``: axial when the segment is nearly parallel to an
    axis, else the "fan" (the mean direction from 298 chord points to their
-   closest surface points), blended in between. With a quadrant, a c1 on
-   the wrong side is mirrored (and, for the fan, pulled towards the
+   closest surface points), blended in between. Closest points are Eberly's
+   Newton iteration, stopped where OpenSim stops it. With a quadrant, a c1
+   on the wrong side is mirrored (and, for the fan, pulled towards the
    section that divides the sides).
 3. The tangent points are the points of the plane's section from which the
-   lines to p and to s are tangent (OpenSim iterates towards them from c1;
-   here they are the intersections of the section with the polar planes of
-   p and s, in closed form, taking the one OpenSim's iteration reaches: the
-   one nearer its starting point).
+   lines to p and to s are tangent. OpenSim iterates towards them from c1
+   (a damped Gauss-Newton); here they are the intersections of the section
+   with the polar planes of p and s, in closed form, taking the one
+   OpenSim's iteration reaches: from an unmirrored c1 the nearer one; from
+   a mirrored one that iteration is run to see (and where it fails to
+   converge, OpenSim's end point, not a tangent point, is what it uses).
 4. The length from r1 to r2 is a polyline on the section: rays from the
    point where the plane crosses the axis most normal to it, at equal
    angles, ``int(|r1 - r2| / 1 mm)`` segments (at most 499), the chord when
-   ``|r1 - r2| < 1 mm``. With a quadrant, a path whose first or last piece
-   turns back towards its end point goes round the far side instead.
+   ``|r1 - r2| < 1 mm``. When that axis point lies outside the ellipsoid the
+   rays miss it and OpenSim's length is NaN; so is this one. With a
+   quadrant, a path whose first or last piece turns back towards its end
+   point goes round the far side instead.
 
 Everything is written on :class:`~.dual.Dual` numbers, so the derivatives of
 the wrapped segment's length ``|p - r1| + arc + |r2 - s|`` with respect to p
-and s come from the same formulas; they hold where the discrete choices
-(polyline segment count, principal axes picked, side) do not change. The
-segment count changes where ``|r1 - r2|`` crosses a multiple of 1 mm: the
-length jumps there by the change of the polyline's error (micrometres).
+and s come from the same formulas; they hold where the discrete choices do
+not change. The length jumps where:
+
+- ``|r1 - r2|`` crosses a multiple of 1 mm (the polyline gains a segment;
+  the jump is the change of its error, ~5e-8 m for radii of ~2 cm);
+- c1 is mirrored or not, or the path goes round the far side or not;
+- a point whose closest surface point is sought (the chord's middle, a fan
+  sample) crosses a principal plane inside the ellipsoid: its closest point
+  flips side. For the single c1 of the midpoint method that moves the
+  plane (millimetres); for one of the fan's 298 samples only the mean,
+  but near such a crossing the length bends within micrometres.
 
 OpenSim keeps the previous call's result in the PathWrap, but this
 algorithm overwrites every value it takes from it (the tangent points are
-rescaled by a factor that copying resets to NaN), so the result depends on
-p and s only and is computed here without state.
+rescaled by a factor that copying resets to NaN; c1 is always recomputed),
+so the result depends on p and s only and is computed here without state.
 """
 
 from __future__ import annotations
