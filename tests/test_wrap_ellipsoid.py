@@ -30,12 +30,11 @@ from mrsolve.models.model import Transform, WrapEllipsoid
 from shared_data import DATA, needs_data
 from wrap_cases import (
     SEGMENT_WORKER,
-    central_differences,
+    differences,
     elbow_segments,
     needs_opensim,
     opensim_elbow_lengths,
     path_length,
-    perturbed,
     quadrant_name,
     random_segments,
     run_opensim,
@@ -83,10 +82,6 @@ POLYLINE_JUMP_TOL = 1e-6
 
 def ellipsoid(quadrant="all", radii=RADII) -> WrapEllipsoid:
     return WrapEllipsoid("egg", "ground", Transform(), quadrant=quadrant, dimensions=radii)
-
-
-def total(obj, p, s, method) -> float:
-    return path_length(p, s, wrap_ellipsoid(obj, p, s, method))
 
 
 # ---- against OpenSim -------------------------------------------------------------
@@ -220,32 +215,22 @@ def test_arm26_biclong_matches_opensim_reference():
 def test_gradients_match_central_differences(method, quadrant):
     obj = ellipsoid(quadrant)
     p, s = random_segments(np.random.default_rng(11), 40, 0.02, (0.05, 0.12))
-    checked = rough = 0
-    for a, b in zip(p, s, strict=True):
-        w = wrap_ellipsoid(obj, a, b, method)
-        if w.status != "mandatory" or not np.isfinite(w.length):
-            continue
-
-        def length(pp, ss):
-            return total(obj, pp, ss, method)
-
-        def count(pp, ss):
-            return len(wrap_ellipsoid(obj, pp, ss, method).surface_points)
-
-        fd = central_differences(length, a, b, FD_STEP)
-        fd_fine = central_differences(length, a, b, FD_STEP / 4)
-        counts = {count(pp, ss) for pp, ss in perturbed(a, b, FD_STEP)} | {len(w.surface_points)}
-        if len(counts) > 1:
-            continue
-        if np.abs(fd - fd_fine).max() > ROUGH_TOL:
-            rough += 1
-            continue
-        checked += 1
-        extrapolated = fd_fine + (fd_fine - fd) / 15.0
-        analytic = np.r_[w.dlength_dp, w.dlength_ds]
-        assert np.abs(analytic - extrapolated).max() < FD_TOL
-    assert checked >= 15
-    assert rough <= (MAX_ROUGH * (checked + rough) if method == "hybrid" else 0)
+    wraps = wrap_ellipsoid_batch(obj, p, s, method)
+    keep = np.array([w.status == "mandatory" and np.isfinite(w.length) for w in wraps])
+    # The point's own polyline count must also match its perturbations'.
+    own = np.array([len(w.surface_points) for w, k in zip(wraps, keep, strict=True) if k])
+    fd = differences(
+        lambda a, b: wrap_ellipsoid_batch(obj, a, b, method), p[keep], s[keep], FD_STEP
+    )
+    analytic = np.array(
+        [np.r_[w.dlength_dp, w.dlength_ds] for w, k in zip(wraps, keep, strict=True) if k]
+    )
+    counts_ok = fd.same_counts(own)
+    rough = fd.rough(ROUGH_TOL) & counts_ok
+    check = counts_ok & ~rough
+    assert check.sum() >= 15
+    assert rough.sum() <= (MAX_ROUGH * counts_ok.sum() if method == "hybrid" else 0)
+    assert np.abs(analytic - fd.extrapolated)[check].max() < FD_TOL
 
 
 def test_unwrapped_segments():

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mrsolve.kinematics.wrap_segment import SegmentWrap
 from mrsolve.kinematics.wrap_torus import torus_rows, wrap_torus
 from mrsolve.models.model import Transform, WrapTorus
 from wrap_cases import (
     SEGMENT_WORKER,
-    central_differences,
+    differences,
     elbow_segments,
     needs_opensim,
     opensim_elbow_lengths,
@@ -147,25 +148,40 @@ def test_random_segments_match_opensim(tmp_path):
 def test_gradients_match_central_differences(quadrant, several_wraps):
     obj = torus(quadrant)
     p, s = random_segments(np.random.default_rng(4), 30, 0.02, (0.05, 0.15))
+    wraps = [wrap_torus(obj, a, b, several_wraps=several_wraps) for a, b in zip(p, s, strict=True)]
+    keep = np.array([tangent_points(w) for w in wraps])
 
-    def length(a, b):
-        return path_length(a, b, wrap_torus(obj, a, b, several_wraps=several_wraps))
+    def wrap_many(a, b):
+        n = a.shape[0]
+        rows = torus_rows(
+            a,
+            b,
+            np.full(n, INNER),
+            np.full(n, OUTER),
+            np.full(n, obj.wrap_axis),
+            np.full(n, obj.wrap_sign),
+            several_wraps,
+        )
+        return [_segment(rows, i) for i in range(n)]
 
-    checked = rough = 0
-    for a, b in zip(p, s, strict=True):
-        w = wrap_torus(obj, a, b, several_wraps=several_wraps)
-        if not tangent_points(w):
-            continue
-        fd = central_differences(length, a, b, FD_STEP)
-        fd_fine = central_differences(length, a, b, FD_STEP / 4)
-        if np.abs(fd - fd_fine).max() > ROUGH_TOL:
-            rough += 1
-            continue
-        checked += 1
-        extrapolated = fd_fine + (fd_fine - fd) / 15.0
-        assert np.abs(np.r_[w.dlength_dp, w.dlength_ds] - extrapolated).max() < FD_TOL
-    assert checked >= 8
-    assert rough == 0 or several_wraps
+    fd = differences(wrap_many, p[keep], s[keep], FD_STEP)
+    analytic = np.array(
+        [np.r_[w.dlength_dp, w.dlength_ds] for w, k in zip(wraps, keep, strict=True) if k]
+    )
+    rough = fd.rough(ROUGH_TOL)
+    assert (~rough).sum() >= 8
+    assert rough.sum() == 0 or several_wraps
+    assert np.abs(analytic - fd.extrapolated)[~rough].max() < FD_TOL
+
+
+def _segment(rows, i: int) -> SegmentWrap:
+    """Row i of torus_rows as a SegmentWrap (no gradients)."""
+    if rows.status[i] < 2 or np.isnan(rows.r1[i]).any():
+        return SegmentWrap.unwrapped("wrapped" if rows.status[i] == 2 else "no_wrap")
+    nan = np.full(3, np.nan)
+    return SegmentWrap(
+        "wrapped", rows.r1[i], rows.r2[i], float(rows.length[i]), np.zeros((0, 3)), nan, nan
+    )
 
 
 def test_statuses():

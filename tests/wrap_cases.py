@@ -88,21 +88,55 @@ def path_length(p, s, w) -> float:
     return float(np.linalg.norm(p - s))
 
 
-def perturbed(p, s, step: float):
-    """The 12 (p, s) pairs central differences evaluate: +step then -step
-    along each coordinate of p, then of s."""
-    pairs = []
-    for k in range(6):
-        dp, ds = np.zeros(3), np.zeros(3)
-        (dp if k < 3 else ds)[k % 3] = step
-        pairs += [(p + dp, s + ds), (p - dp, s - ds)]
-    return pairs
+@dataclass(frozen=True)
+class Differences:
+    """Central differences of wrapped segments' lengths |p - r1| + arc +
+    |r2 - s| w.r.t. p then s, with steps h and h / 4.
+
+    Attributes:
+        coarse, fine: (n, 6) the two difference quotients [-].
+        counts: (n, 12) surface point counts at the perturbations with step
+            h (the ellipsoid's polyline gains or loses a segment within the
+            step where they differ).
+    """
+
+    coarse: np.ndarray
+    fine: np.ndarray
+    counts: np.ndarray
+
+    def same_counts(self, own: np.ndarray) -> np.ndarray:
+        """(n,) whether every perturbation has the segment's own count."""
+        return np.all(self.counts == np.asarray(own)[:, None], axis=1)
+
+    @property
+    def extrapolated(self) -> np.ndarray:
+        """Richardson's combination: the h^2 errors cancel."""
+        return self.fine + (self.fine - self.coarse) / 15.0
+
+    def rough(self, tol: float) -> np.ndarray:
+        """(n,) where the two quotients disagree by more than `tol`: a jump or
+        kink of the length within the step."""
+        return np.abs(self.coarse - self.fine).max(axis=1) > tol
 
 
-def central_differences(length, p, s, step: float) -> np.ndarray:
-    """(6,) central differences of length(p, s) w.r.t. p then s [-]."""
-    values = np.array([length(a, b) for a, b in perturbed(p, s, step)]).reshape(6, 2)
-    return (values[:, 0] - values[:, 1]) / (2.0 * step)
+def differences(wrap_many, p: np.ndarray, s: np.ndarray, step: float) -> Differences:
+    """:class:`Differences` of segments p, s (n, 3) [m], all perturbations
+    wrapped in one call of ``wrap_many(P, S) -> [SegmentWrap]``."""
+    n = p.shape[0]
+    delta = np.zeros((2, 6, 2, 6))  # step size, direction, sign, (dp, ds)
+    for i, h in enumerate((step, step / 4.0)):
+        for k in range(6):
+            delta[i, k, 0, k], delta[i, k, 1, k] = h, -h
+    moved_p = p[:, None, None, None, :] + delta[None, ..., :3]
+    moved_s = s[:, None, None, None, :] + delta[None, ..., 3:]
+    flat_p, flat_s = moved_p.reshape(-1, 3), moved_s.reshape(-1, 3)
+    wraps = wrap_many(flat_p, flat_s)
+    lengths = np.array(
+        [path_length(a, b, w) for a, b, w in zip(flat_p, flat_s, wraps, strict=True)]
+    ).reshape(n, 2, 6, 2)
+    counts = np.array([len(w.surface_points) for w in wraps]).reshape(n, 2, 12)[:, 0]
+    quotients = (lengths[..., 0] - lengths[..., 1]) / (2.0 * np.array([step, step / 4.0]))[:, None]
+    return Differences(quotients[:, 0], quotients[:, 1], counts)
 
 
 def run_opensim(script: Path, args: list, payload, tmp_path: Path, tag: str):
