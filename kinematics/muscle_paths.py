@@ -20,16 +20,31 @@ body Jacobian ``(J_v, J_w)`` at the body origin ``o``,
 ``e . dx/dq = [e, (x - o) x e] . [J_v; J_w]``, so each segment end
 contributes a unit wrench; the wrenches are summed per muscle and body and
 multiplied by the body Jacobians (one small matrix product per frame).
+
+Muscles with PathWraps take their paths from
+:mod:`~mrsolve.kinematics.path_wrapping` (OpenSim's wrapping procedure, all
+wrapped muscles at once). Their dl/dq are complex steps through that
+procedure along each coordinate that moves some but not all of the
+muscle's bodies (the others move its path rigidly: dl/dq = 0): per unit of
+the coordinate, every path point moves by J_v + J_w x (x - o) of its body
+(plus a moving point's location derivative) and every wrap frame turns by
+J_w and moves by J_v + J_w x (o_W - o) of its body, so the derivative
+includes how the tangent points move, through every pass. With coordinate
+couplers, the moment arms are OpenSim's: on the constraint manifold
+(:mod:`~mrsolve.kinematics.couplers`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 from mrsolve.models.model import ConditionalPathPoint, MovingPathPoint
 
+from .couplers import manifold_moment_arms
+from .path_switches import PathSwitch, find_switches
+from .path_wrapping import Directions, WrapJob, WrapStates, wrap_muscles
 from .skeleton import Skeleton
 
 __all__ = [
@@ -70,13 +85,26 @@ class PathGeometry:
     Attributes:
         length: (n, n_muscles) muscle-tendon length l_MT [m].
         moment_arm: (n, n_muscles, n_coord) r = -dl_MT/dq [m] (or [-] about
-            translational coordinates).
+            translational coordinates), as OpenSim's computeMomentArm
+            defines it: with the model's coordinate couplers enforced (see
+            :func:`~mrsolve.kinematics.couplers.manifold_moment_arms`).
         velocity: (n, n_muscles) lengthening velocity v_MT [m/s], or None.
+        partial_moment_arm: -dl_MT/dq with each coordinate moved alone
+            (couplers ignored); the same array as ``moment_arm`` when the
+            model has no couplers.
+        switches: Where a wrap engaged, disengaged, moved to another segment
+            or to the other side of its surface between consecutive frames
+            (:func:`~mrsolve.kinematics.path_switches.find_switches`).
+        wrap_states: Per wrapped muscle (by name), what each of its PathWraps
+            did at each frame.
     """
 
     length: np.ndarray
     moment_arm: np.ndarray
     velocity: np.ndarray | None
+    partial_moment_arm: np.ndarray | None = None
+    switches: tuple[PathSwitch, ...] = ()
+    wrap_states: dict[str, WrapStates] = field(default_factory=dict)
 
 
 def body_kinematics(skel: Skeleton, q: np.ndarray, jacobians: bool = True) -> FrameKinematics:
@@ -185,11 +213,12 @@ def path_points(
     muscles: tuple[str, ...] | None = None,
     kinematics: FrameKinematics | None = None,
 ) -> list[list[np.ndarray]]:
-    """The muscles' current path points in ground at poses `q`.
+    """The muscles' current paths in ground at poses `q`.
 
     Conditional points are included only while active and moving points are
     where their location functions put them, exactly as :func:`path_geometry`
-    measures the paths.
+    measures the paths; a wrapped path runs over its wrap surfaces, each arc
+    drawn as points about 2 mm apart from one tangent point to the other.
 
     Args:
         skel: The skeleton.
@@ -199,8 +228,8 @@ def path_points(
             needed).
 
     Returns:
-        One list per frame, holding per muscle a (P_i, 3) array of its
-        active path points in ground, origin to insertion [m].
+        One list per frame, holding per muscle a (P_i, 3) array of its path
+        in ground, origin to insertion [m].
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     model = skel.model
@@ -217,12 +246,30 @@ def path_points(
         keep = np.flatnonzero(active[t])
         bounds = np.searchsorted(table.muscle[keep], np.arange(1, len(sel)))
         out.append(np.split(x[t, keep], bounds))
+    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    jobs = [
+        _job(
+            skel,
+            sel[k],
+            fk,
+            slice(None),
+            x[:, table.muscle == k],
+            active[:, table.muscle == k],
+            None,
+        )
+        for k in wrapped
+    ]
+    for k, w in zip(wrapped, wrap_muscles(jobs, paths=True, source=model.source), strict=True):
+        for t in range(q.shape[0]):
+            out[t][k] = w.paths[t]
     return out
 
 
 # Frames processed together by path_geometry (bounds its memory to a few
-# tens of MB whatever the length of the motion).
+# tens of MB whatever the length of the motion); a wrapped muscle's frames
+# are each evaluated in 3 N + 6 K complex-step directions.
 _CHUNK_FRAMES = 128
+_WRAP_CHUNK_FRAMES = 256
 
 
 def path_geometry(
@@ -244,18 +291,153 @@ def path_geometry(
     q = np.atleast_2d(np.asarray(q, dtype=float))
     model = skel.model
     sel = model.muscles if muscles is None else tuple(model.muscle(m) for m in muscles)
-    table = _path_table(skel, sel)
     fk = kinematics if kinematics is not None else body_kinematics(skel, q)
     n, nc, nm = q.shape[0], skel.n_coordinates, len(sel)
-    length = np.zeros((n, nm))
-    dldq = np.zeros((n, nm, nc))
-    for t0 in range(0, n, _CHUNK_FRAMES):
-        frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
-        _path_chunk(table, fk, q, frames, nm, length[frames], dldq[frames])
+    plain = [k for k, m in enumerate(sel) if not m.wraps]
+    wrapped = [k for k, m in enumerate(sel) if m.wraps]
+    plain_length = np.zeros((n, len(plain)))
+    plain_dldq = np.zeros((n, len(plain), nc))
+    if plain:
+        table = _path_table(skel, [sel[k] for k in plain])
+        for t0 in range(0, n, _CHUNK_FRAMES):
+            frames = slice(t0, min(t0 + _CHUNK_FRAMES, n))
+            _path_chunk(table, fk, q, frames, len(plain), plain_length[frames], plain_dldq[frames])
+    if wrapped:
+        length = np.zeros((n, nm))
+        dldq = np.zeros((n, nm, nc))
+        length[:, plain] = plain_length
+        dldq[:, plain] = plain_dldq
+    else:
+        length, dldq = plain_length, plain_dldq
+    states = {}
+    if wrapped:
+        found = _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq)
+        states = dict(zip(wrapped, found, strict=True))
     velocity = None
     if qd is not None:
         velocity = np.einsum("nmc,nc->nm", dldq, np.atleast_2d(qd))
-    return PathGeometry(length, -dldq, velocity)
+    partial = -dldq
+    arm = manifold_moment_arms(model, q, partial) if model.couplers else partial
+    switches = find_switches(sel, states, q, length, partial)
+    by_name = {sel[k].name: st for k, st in states.items()}
+    return PathGeometry(length, arm, velocity, partial, switches, by_name)
+
+
+def _wrapped_geometry(skel, sel, wrapped, fk, q, length, dldq) -> list[WrapStates]:
+    """Fill the wrapped muscles' (indices `wrapped` of `sel`) columns of
+    `length` (n, nm) [m] and `dldq` (n, nm, nc), all muscles at once, chunk
+    by chunk; returns their wrap states over all frames."""
+    n = q.shape[0]
+    setup = []
+    for k in wrapped:
+        muscle = sel[k]
+        setup.append((k, muscle, _path_table(skel, (muscle,)), _moving_coordinates(skel, muscle)))
+    parts = [[] for _ in wrapped]
+    for t0 in range(0, n, _WRAP_CHUNK_FRAMES):
+        frames = slice(t0, min(t0 + _WRAP_CHUNK_FRAMES, n))
+        qf = q[frames]
+        jobs = []
+        for _, muscle, table, coords in setup:
+            local, dlocal, moving_slot = _local_locations(table, qf, derivatives=True)
+            rot = fk.rotations[frames][:, table.body]
+            x = np.einsum("tpij,tpj->tpi", rot, local) + fk.origins[frames][:, table.body]
+            directions = None
+            if coords.size:
+                directions = _directions(
+                    skel, muscle, fk, frames, x, rot, dlocal, moving_slot, coords
+                )
+            jobs.append(_job(skel, muscle, fk, frames, x, _active_points(table, qf), directions))
+        results = wrap_muscles(jobs, source=skel.model.source)
+        for part, (k, _, _, coords), w in zip(parts, setup, results, strict=True):
+            length[frames, k] = w.length
+            if coords.size:
+                dldq[frames, k][:, coords] = w.derivative
+            part.append(w.states)
+    return [_concatenate_states(p) for p in parts]
+
+
+def _moving_coordinates(skel, muscle) -> np.ndarray:
+    """The coordinates that change the muscle's path: those whose joint moves
+    some but not all of the bodies of its points and wrap objects (the others
+    move the path rigidly), and those its moving points' locations take."""
+    model = skel.model
+    used = {p.body for p in muscle.path} | {
+        model.wrap_object(w.wrap_object).body for w in muscle.wraps
+    }
+    parent = {j.child: j.parent for j in model.joints}
+    joint_of = {j.name: j.child for j in model.joints}
+
+    def ancestors(body):
+        out = {body}
+        while body in parent:
+            body = parent[body]
+            out.add(body)
+        return out
+
+    # A coordinate's joint moves the bodies below its child body.
+    moved_by = {}
+    for c in model.coordinates:
+        child = joint_of[c.joint]
+        moved_by[c.name] = {b for b in used if child in ancestors(b)}
+    out = [
+        k
+        for k, c in enumerate(model.coordinates)
+        if 0 < len(moved_by[c.name]) < len(used)
+        or any(isinstance(p, MovingPathPoint) and c.name in p.coordinates for p in muscle.path)
+    ]
+    return np.array(out, dtype=int)
+
+
+def _directions(skel, muscle, fk, frames, x, rot, dlocal, moving_slot, coords) -> Directions:
+    """How the muscle's points and wrap frames move per unit of each of
+    `coords`, from the body Jacobians (and the moving points' location
+    functions)."""
+    table_bodies = np.array([list(skel.body_frames).index(p.body) for p in muscle.path])
+    jac = fk.jacobians[frames][:, :, :, coords]  # (n, nb, 6, D)
+    jv, jw = jac[:, :, :3], jac[:, :, 3:]
+    org = fk.origins[frames]
+    arm = x - org[:, table_bodies]  # (n, N, 3)
+    dx = np.moveaxis(jv[:, table_bodies], 3, 1) + np.cross(
+        np.moveaxis(jw[:, table_bodies], 3, 1), arm[:, None]
+    )
+    for j in np.flatnonzero(moving_slot >= 0):
+        dx[:, :, j] += np.einsum("tij,tjd->tdi", rot[:, j], dlocal[:, moving_slot[j]][..., coords])
+    wb, wrot, worg = _wrap_frames(skel, muscle, fk, frames)
+    w_jv = np.moveaxis(jv[:, wb], 3, 1)  # (n, D, K, 3)
+    w_jw = np.moveaxis(jw[:, wb], 3, 1)
+    drot = np.cross(w_jw[..., None, :], np.swapaxes(wrot, -1, -2)[:, None]).swapaxes(-1, -2)
+    dorg = w_jv + np.cross(w_jw, (worg - org[:, wb])[:, None])
+    return Directions(dx, drot, dorg)
+
+
+def _wrap_frames(skel, muscle, fk, frames):
+    """Body index of each PathWrap's wrap object, and its frame in ground
+    ((n, K, 3, 3), (n, K, 3) [m]) at `frames`."""
+    model = skel.model
+    names = list(skel.body_frames)
+    objects = [model.wrap_object(w.wrap_object) for w in muscle.wraps]
+    b = np.array([names.index(o.body) for o in objects], dtype=int)
+    rot_b = fk.rotations[frames][:, b]
+    org_b = fk.origins[frames][:, b]
+    frame_rot = np.array([o.frame.rotation for o in objects])
+    frame_t = np.array([o.frame.translation for o in objects])
+    rot = np.einsum("tkij,kjl->tkil", rot_b, frame_rot)
+    org = np.einsum("tkij,kj->tki", rot_b, frame_t) + org_b
+    return b, rot, org
+
+
+def _job(skel, muscle, fk, frames, x, active, directions) -> WrapJob:
+    objects = [skel.model.wrap_object(w.wrap_object) for w in muscle.wraps]
+    _, rot, org = _wrap_frames(skel, muscle, fk, frames)
+    return WrapJob(muscle, objects, x, active, rot, org, directions)
+
+
+def _concatenate_states(parts: list[WrapStates]) -> WrapStates:
+    return WrapStates(
+        np.concatenate([p.wraps for p in parts]),
+        np.concatenate([p.segment for p in parts]),
+        np.concatenate([p.turn for p in parts]),
+    )
 
 
 def _path_chunk(

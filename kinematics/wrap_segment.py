@@ -13,9 +13,20 @@ PathWrap's ``hybrid``, ``midpoint`` or ``axial``. They transcribe OpenSim
 - ``wrap_ellipsoid`` in ``kinematics/wrap_ellipsoid.py`` and ``wrap_torus``
   in ``kinematics/wrap_torus.py``.
 
+A function may take a keyword ``several_wraps: bool = False`` (whether the
+path has more than one PathWrap, which changes OpenSim's cylinder, also
+inside the torus); the callers pass it to those that do.
+
 :func:`wrap_segment` dispatches on the wrap object's type. The path-level
 procedure (which segment of a path wraps, several wraps in turn) is in
-:mod:`mrsolve.kinematics.path_wrapping`.
+:mod:`mrsolve.kinematics.path_wrapping`; it calls the single-segment
+function once per distinct segment and frame, and takes the segment
+gradients for the derivatives (its tangent points then move with the wrap
+body). The cylinder and sphere also have a vectorized form on many rows at
+once, :class:`WrapRows`, safe for complex steps (so the path's derivatives
+follow the tangent points through several wraps);
+:func:`segment_wrap_from_rows` turns such a form into the single-segment
+function with exact gradients.
 """
 
 from __future__ import annotations
@@ -33,11 +44,13 @@ from mrsolve.models.model import WrapCylinder, WrapEllipsoid, WrapObject, WrapSp
 from .wrap_math import COMPLEX_STEP, norm, rotate
 
 __all__ = [
+    "DRAW_STEP",
     "SegmentWrap",
     "Status",
     "STATUS_CODES",
     "STATUS_NAMES",
     "WrapRows",
+    "segment_caller",
     "segment_function",
     "segment_wrap_from_rows",
     "wrap_segment",
@@ -208,12 +221,17 @@ def wrap_segment(
             cylinder (also inside the torus) then refines its tangent points;
             passed to the functions that take it.
     """
-    fn = segment_function(obj)
-    p, s = np.asarray(p, dtype=float), np.asarray(s, dtype=float)
-    if _takes_several_wraps(fn):
-        return fn(obj, p, s, method, several_wraps=several_wraps)
-    return fn(obj, p, s, method)
+    call = segment_caller(obj, method, several_wraps)
+    return call(np.asarray(p, dtype=float), np.asarray(s, dtype=float))
 
 
-def _takes_several_wraps(fn: SegmentFunction) -> bool:
-    return "several_wraps" in inspect.signature(fn).parameters
+def segment_caller(
+    obj: WrapObject, method: str, several_wraps: bool, source: str = ""
+) -> Callable[[np.ndarray, np.ndarray], SegmentWrap]:
+    """``f(p, s) -> SegmentWrap`` for `obj` with the PathWrap's `method`,
+    passing `several_wraps` to the functions that take it (see
+    :func:`segment_function` for `source`)."""
+    fn = segment_function(obj, source)
+    if "several_wraps" in inspect.signature(fn).parameters:
+        return lambda p, s: fn(obj, p, s, method, several_wraps=several_wraps)
+    return lambda p, s: fn(obj, p, s, method)
