@@ -22,9 +22,9 @@ OpenSim's algorithm (``WrapEllipsoid::wrapLine``), in coordinates scaled by
    lines to p and to s are tangent. OpenSim iterates towards them from c1
    (a damped Gauss-Newton); here they are the intersections of the section
    with the polar planes of p and s, in closed form, taking the one
-   OpenSim's iteration reaches: from an unmirrored c1 the nearer one; from
-   a mirrored one that iteration is run to see (and where it fails to
-   converge, OpenSim's end point, not a tangent point, is what it uses).
+   OpenSim's iteration reaches (often the nearer one, not always: the
+   iteration is run to see; where it fails to converge, OpenSim's end
+   point, not a tangent point, is what it uses).
 4. The length from r1 to r2 is a polyline on the section: rays from the
    point where the plane crosses the axis most normal to it, at equal
    angles, ``int(|r1 - r2| / 1 mm)`` segments (at most 499), the chord when
@@ -347,8 +347,7 @@ def _closest(a: np.ndarray, radii: np.ndarray, q: Dual, axis=None, polish: bool 
 
 def _plane_point(a, radii, P, S, method, quadrant):
     """OpenSim's surface point c1 that, with p and s, fixes the wrapping
-    plane; the points the tangent-point iteration starts from; and whether
-    c1 was mirrored to the quadrant's side."""
+    plane, and the points the tangent-point iteration starts from."""
     d = P - S
     l1, l2 = _line_crossings(P, S, a)
     ri1 = S + d * l1[:, None]  # crossing nearer p
@@ -375,7 +374,6 @@ def _plane_point(a, radii, P, S, method, quadrant):
         c1, fan_weight = _hybrid(a, radii, ri1, chord, mid, t_best, mu_best, c1_axial, fan_weight)
     if start1 is None:
         start1 = start2 = c1.value
-    flip = np.zeros(n, dtype=bool)
     if quadrant != "all":
         axis, sign = quadrant
         flip = np.where(c1.value[:, axis] >= 0.0, 1, -1) != sign
@@ -392,7 +390,7 @@ def _plane_point(a, radii, P, S, method, quadrant):
                 pulled = ca - fan_weight[pull] * ca
                 comps = [cp[:, i] if i != axis else pulled for i in range(3)]
                 c1 = c1.put(pull, _closest(a, radii, dual.stack(comps)))
-    return c1, start1, start2, flip
+    return c1, start1, start2
 
 
 def _hybrid(a, radii, ri1, chord, mid, t_best, mu_best, c1_axial, fan_weight):
@@ -442,18 +440,17 @@ def _fan_point(a, radii, ri1, chord, mid) -> Dual:
 # ---- tangent points --------------------------------------------------------------------
 
 
-def _tangent_points(a, X: Dual, on_surface, start, iterate, vs: Dual, vs4: Dual) -> Dual:
+def _tangent_points(a, X: Dual, on_surface, start, vs: Dual, vs4: Dual) -> Dual:
     """The point of the section by the plane vs.x + vs4 = 0 where the line
     from X (m, 3) touches the ellipsoid, of the two the one OpenSim's
     iteration from `start` reaches; X itself where X is on the surface.
 
     Tangent points from X lie on its polar plane (X / a^2) . x = 1, so they
-    are where the line of the two planes crosses the ellipsoid. From a start
-    on c1's side (a c1 not mirrored) the iteration reaches the tangent point
-    nearer the start (checked against it on random segments); from a
-    mirrored c1 it can reach the other one, so on the rows `iterate` it is
-    run, and where it fails to converge its end point is taken, as OpenSim
-    does (then with the derivatives of a fixed point)."""
+    are where the line of the two planes crosses the ellipsoid. Which one
+    OpenSim's iteration reaches is no simple function of its start (often
+    the nearer one, but not for a mirrored c1 nor for long thin ellipsoids),
+    so the iteration is run; where it fails to converge its end point is
+    taken, as OpenSim does (then with the derivatives of a fixed point)."""
     a2 = a * a
     g = X / a2
     line = dual.cross(vs, g)
@@ -470,10 +467,11 @@ def _tangent_points(a, X: Dual, on_surface, start, iterate, vs: Dual, vs4: Dual)
     minus = x0 + line * ((-root - qb) / (qa * 2.0))[:, None]
     target = start.copy()
     failed = np.zeros(start.shape[0], dtype=bool)
-    rows = iterate & ~on_surface
+    rows = ~on_surface
     if rows.any():
+        roots = np.stack([plus.value, minus.value], axis=1)[rows]
         end, converged = _iterate_tangent(
-            a, X.value[rows], start[rows], vs.value[rows], vs4.value[rows]
+            a, X.value[rows], start[rows], vs.value[rows], vs4.value[rows], roots
         )
         target[rows] = end
         failed[rows] = ~converged
@@ -494,6 +492,10 @@ _LM_ITERATIONS = 50
 _LM_INNER = 1000
 _LM_DAMPING = 0.01
 _LM_STEP = 1.0 / 16.0
+# A row within this fraction of the two tangent points' distance from one of
+# them, with a sum of squares below _LM_SETTLED_SSQ, has settled there.
+_LM_SETTLED = 0.01
+_LM_SETTLED_SSQ = 1e-6
 
 
 def _lm_residuals(z, X, vs, vs4, a2):
@@ -510,10 +512,11 @@ def _lm_residuals(z, X, vs, vs4, a2):
     )
 
 
-def _iterate_tangent(a, X, start, vs, vs4) -> tuple[np.ndarray, np.ndarray]:
+def _iterate_tangent(a, X, start, vs, vs4, roots=None) -> tuple[np.ndarray, np.ndarray]:
     """Where OpenSim's iteration from `start` (m, 3) ends (scaled), and
     whether it converged. Rows that are done (or skip a loop) take steps of
-    zero."""
+    zero. Given the two tangent points `roots` (m, 2, 3), a row stops once
+    it has settled next to one of them (it only decides which)."""
     a2 = a * a
     m = start.shape[0]
     z = np.zeros((m, 4))  # the unknowns (r, d)
@@ -529,8 +532,13 @@ def _iterate_tangent(a, X, start, vs, vs4) -> tuple[np.ndarray, np.ndarray]:
     jac[:, :3, 0] = vs
     jac[:, :3, 3] = 2.0 * X / a2
     jac[:, 3, 2:] = 1.0
+    settled = np.zeros(m, dtype=bool)
     for _ in range(_LM_ITERATIONS):
-        act = ssq > _LM_TOLERANCE
+        if roots is not None:
+            gap = np.linalg.norm(roots[:, 0] - roots[:, 1], axis=-1)
+            near = np.linalg.norm(z[:, None, :3] - roots, axis=-1).min(axis=-1)
+            settled |= (near < _LM_SETTLED * gap) & (ssq < _LM_SETTLED_SSQ)
+        act = (ssq > _LM_TOLERANCE) & ~settled
         if not act.any():
             break
         r = z[:, :3]
@@ -570,7 +578,7 @@ def _iterate_tangent(a, X, start, vs, vs4) -> tuple[np.ndarray, np.ndarray]:
         e = _lm_residuals(z, X, vs, vs4, a2)
         ssq = np.where(act, (e * e).sum(-1), ssq)
         ssq_old = ssq.copy()
-    return z[:, :3], ssq <= _LM_TOLERANCE
+    return z[:, :3], (ssq <= _LM_TOLERANCE) | settled
 
 
 def _lm_move(z, step, rows, e, ssq, ssq_old, X, vs, vs4, a2):
@@ -634,11 +642,11 @@ def _surface_path(a, factor, r1: Dual, r2: Dual, vs: Dual, vs4: Dual, far: np.nd
 def _wrap_crossing(radii, a, factor, quadrant, Pv, Sv, pe, se, method) -> list[SegmentWrap]:
     """The wrap of segments that cross the ellipsoid (scaled end points)."""
     P, S = dual.variables(Pv, Sv)
-    c1, start1, start2, mirrored = _plane_point(a, radii, P, S, method, quadrant)
+    c1, start1, start2 = _plane_point(a, radii, P, S, method, quadrant)
     vs = dual.normalize(dual.cross(P - S, P - c1))
     vs4 = -dual.dot(vs, c1)
-    r1 = _tangent_points(a, P, np.abs(pe) < _SURFACE_TOLERANCE, start1, mirrored, vs, vs4)
-    r2 = _tangent_points(a, S, np.abs(se) < _SURFACE_TOLERANCE, start2, mirrored, vs, vs4)
+    r1 = _tangent_points(a, P, np.abs(pe) < _SURFACE_TOLERANCE, start1, vs, vs4)
+    r2 = _tangent_points(a, S, np.abs(se) < _SURFACE_TOLERANCE, start2, vs, vs4)
     far = np.zeros(P.shape[0], dtype=bool)
     arc, pts, nseg = _surface_path(a, factor, r1, r2, vs, vs4, far)
     if quadrant != "all":

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mrsolve.kinematics.muscle_paths import body_kinematics, path_points
+from mrsolve.kinematics.muscle_paths import body_kinematics
 from mrsolve.kinematics.pipeline import load_motion
 from mrsolve.kinematics.storage import read_table
 from mrsolve.kinematics.wrap_ellipsoid import (
@@ -32,6 +32,7 @@ from wrap_cases import (
     SEGMENT_WORKER,
     differences,
     elbow_segments,
+    fixed_points,
     needs_opensim,
     opensim_elbow_lengths,
     path_length,
@@ -44,6 +45,9 @@ MODEL = "wrap_ellipsoid.osim"
 MUSCLES = [f"{w}_{m}" for w in ("egg", "egg_side") for m in ELLIPSOID_METHODS]
 QUADRANTS = ["all", (0, 1), (1, -1), (2, 1)]
 RADII = np.array([0.04, 0.025, 0.03])  # random-segment ellipsoid [m]
+# A long thin one too, where OpenSim's tangent-point iteration from c1 often
+# ends at the farther of the two tangent points (wrapping.osim's egg) [m].
+LONG_RADII = np.array([0.02, 0.05, 0.025])
 
 # Path length against OpenSim [m]: the issue's tolerance. OpenSim stops its
 # tangent-point iteration at a sum of squared (scaled) residuals of 1e-8,
@@ -69,7 +73,8 @@ FD_TOL = 1e-8
 # method's fan samples 298 chord points' closest surface points; one that
 # passes near a principal plane inside the ellipsoid (where its closest
 # point flips side) bends the length within micrometres. At most MAX_ROUGH
-# of the random hybrid segments may be that rough (measured: 1 of 124),
+# of the random hybrid segments may be that rough (measured: 0 of 124 here,
+# 2 of 114 on another draw),
 # none for the other methods.
 ROUGH_TOL = 1e-5
 MAX_ROUGH = 0.05
@@ -130,18 +135,19 @@ def test_elbow_lengths_and_moment_arms_match_opensim(sweep, tmp_path):
 
 def _opensim_random_jobs(p, s):
     jobs, keys = [], []
-    for method in ELLIPSOID_METHODS:
-        for q in QUADRANTS:
-            jobs.append(
-                {
-                    "object": {"type": "ellipsoid", "dimensions": RADII.tolist()},
-                    "quadrant": quadrant_name(q),
-                    "method": method,
-                    "p": p.tolist(),
-                    "s": s.tolist(),
-                }
-            )
-            keys.append((method, q))
+    for radii in (RADII, LONG_RADII):
+        for method in ELLIPSOID_METHODS:
+            for q in QUADRANTS:
+                jobs.append(
+                    {
+                        "object": {"type": "ellipsoid", "dimensions": radii.tolist()},
+                        "quadrant": quadrant_name(q),
+                        "method": method,
+                        "p": p.tolist(),
+                        "s": s.tolist(),
+                    }
+                )
+                keys.append((radii, method, q))
     return jobs, keys
 
 
@@ -151,8 +157,8 @@ def test_random_segments_match_opensim(tmp_path):
     jobs, keys = _opensim_random_jobs(p, s)
     answers = run_opensim(SEGMENT_WORKER, [], jobs, tmp_path, "ellipsoid")
     mirrored = 0
-    for (method, q), ref in zip(keys, answers, strict=True):
-        obj = ellipsoid(q)
+    for (radii, method, q), ref in zip(keys, answers, strict=True):
+        obj = ellipsoid(q, radii)
         wraps = wrap_ellipsoid_batch(obj, p, s, method)
         mine = np.array([path_length(a, b, w) for a, b, w in zip(p, s, wraps, strict=True)])
         theirs = np.array([r["length"] for r in ref])
@@ -160,7 +166,7 @@ def test_random_segments_match_opensim(tmp_path):
         # axis it draws from outside the ellipsoid; so does this one.
         np.testing.assert_array_equal(np.isnan(mine), np.isnan(theirs))
         ok = ~np.isnan(theirs)
-        assert np.abs(mine - theirs)[ok].max() < LENGTH_TOL, (method, q)
+        assert np.abs(mine - theirs)[ok].max() < LENGTH_TOL, (radii, method, q)
         wrapped = np.array([len(r["points"]) > 2 for r in ref])
         np.testing.assert_array_equal(wrapped, [w.status == "mandatory" for w in wraps])
         for w, r in zip(wraps, ref, strict=True):
@@ -168,7 +174,7 @@ def test_random_segments_match_opensim(tmp_path):
                 assert np.abs(w.r1 - r["points"][1]).max() < LENGTH_TOL
                 assert np.abs(w.r2 - r["points"][2]).max() < LENGTH_TOL
         if q != "all":
-            free = wrap_ellipsoid_batch(ellipsoid(), p, s, method)
+            free = wrap_ellipsoid_batch(ellipsoid("all", radii), p, s, method)
             mirrored += sum(
                 abs(a.length - b.length) > LENGTH_TOL
                 for a, b in zip(wraps, free, strict=True)
@@ -188,7 +194,7 @@ def test_arm26_biclong_matches_opensim_reference():
     obj = next(o for o in model.wrap_objects if o.name == wrap.wrap_object)
     assert isinstance(obj, WrapEllipsoid) and obj.quadrant == (1, -1)
     fk = body_kinematics(skel, q, jacobians=False)
-    x = np.array([frame[0] for frame in path_points(skel, q, ("BIClong",), fk)])
+    x = fixed_points(skel, q, "BIClong", fk)
     b = list(skel.body_frames).index(obj.body)
     rot = fk.rotations[:, b] @ obj.frame.rotation
     origin = fk.rotations[:, b] @ obj.frame.translation + fk.origins[:, b]

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mrsolve.kinematics.muscle_paths import body_kinematics, path_points
+from mrsolve.kinematics.muscle_paths import body_kinematics
 from mrsolve.kinematics.skeleton import Skeleton
-from mrsolve.models.model import Model
+from mrsolve.models.model import ConditionalPathPoint, Model, MovingPathPoint
 from mrsolve.models.osim import read_osim
 
 HERE = Path(__file__).parent
@@ -54,6 +54,19 @@ class ElbowSegments:
     method: str
 
 
+def fixed_points(skel: Skeleton, q: np.ndarray, muscle: str, kinematics=None) -> np.ndarray:
+    """(n, P, 3) a muscle's path points in ground at poses q, before any
+    wrapping (the models here have fixed PathPoints only) [m]."""
+    fk = kinematics if kinematics is not None else body_kinematics(skel, q, jacobians=False)
+    bodies = list(skel.body_frames)
+    out = []
+    for point in skel.model.muscle(muscle).path:
+        assert not isinstance(point, ConditionalPathPoint | MovingPathPoint), point
+        b = bodies.index(point.body)
+        out.append(fk.rotations[:, b] @ np.asarray(point.location) + fk.origins[:, b])
+    return np.stack(out, axis=1)
+
+
 def elbow_segments(model_name: str, muscle: str, theta: np.ndarray) -> ElbowSegments:
     model, skel = elbow(model_name)
     q = np.asarray(theta, dtype=float).reshape(-1, 1)
@@ -61,8 +74,7 @@ def elbow_segments(model_name: str, muscle: str, theta: np.ndarray) -> ElbowSegm
     (wrap,) = m.wraps
     obj = next(o for o in model.wrap_objects if o.name == wrap.wrap_object)
     assert obj.body == "ground", "the elbow models' wrap objects are on ground"
-    pts = path_points(skel, q, muscles=(muscle,), kinematics=body_kinematics(skel, q, False))
-    x = np.array([frame[0] for frame in pts])  # (n, 2, 3) in ground
+    x = fixed_points(skel, q, muscle)  # (n, 2, 3) in ground
     rot, origin = obj.frame.rotation, obj.frame.translation
     to_frame = lambda v: (v - origin) @ rot  # noqa: E731  (R^T (v - o), row-wise)
     ds = np.cross(JOINT_AXIS, x[:, 1]) @ rot
