@@ -495,6 +495,7 @@ _LM_STEP = 1.0 / 16.0
 # A row within this fraction of the two tangent points' distance from one of
 # them, with a sum of squares below _LM_SETTLED_SSQ, has settled there.
 _LM_SETTLED = 0.01
+_LM_DOUBLINGS = 10
 _LM_SETTLED_SSQ = 1e-6
 
 
@@ -563,18 +564,32 @@ def _iterate_tangent(a, X, start, vs, vs4, roots=None) -> tuple[np.ndarray, np.n
             if not todo.any():
                 break
         damping = np.where(act, damping / 8.0, damping)
-        # Then double the step while that lowers it further; undo the last.
-        scale = np.full(m, 0.5)
+        # Then double the step while that lowers it further, and undo the
+        # last: the moves 1, 2, 4, ... times the step put the iterate at
+        # 1, 3, 7, ... steps; evaluated _LM_DOUBLINGS at a time, the rows kept
+        # at the last before the sum of squares rose.
         todo = act & (ssq <= ssq_old)
-        for _ in range(_LM_INNER):
+        prev = ssq.copy()
+        reached = np.zeros(m)
+        for block in range(_LM_INNER // _LM_DOUBLINGS):
             if not todo.any():
                 break
-            scale = np.where(todo, scale * 2.0, scale)
-            z, e, ssq, ssq_old = _lm_move(
-                z, step * scale[:, None], todo, e, ssq, ssq_old, X, vs, vs4, a2
+            k = np.arange(1, _LM_DOUBLINGS + 1) + block * _LM_DOUBLINGS
+            steps = 2.0**k - 1.0  # (K,)
+            rows = np.flatnonzero(todo)
+            trial = z[rows, None, :] + step[rows, None, :] * steps[None, :, None]
+            flat = trial.reshape(-1, 4)
+            X_t, vs_t, vs4_t = (np.repeat(v[rows], steps.size, axis=0) for v in (X, vs, vs4))
+            e_t = _lm_residuals(flat, X_t, vs_t, vs4_t, a2)
+            ssq_t = np.concatenate(
+                [prev[rows, None], (e_t * e_t).sum(-1).reshape(-1, steps.size)], 1
             )
-            todo &= ssq <= ssq_old
-        z = z - np.where(act[:, None], step * scale[:, None], 0.0)
+            rose = ssq_t[:, 1:] > ssq_t[:, :-1]
+            first = np.where(rose.any(1), rose.argmax(1), steps.size)  # doublings kept
+            reached[rows] = np.where(first > 0, steps[np.maximum(first - 1, 0)], reached[rows])
+            prev[rows] = ssq_t[np.arange(rows.size), first]
+            todo[rows] = first == steps.size
+        z = z + step * reached[:, None]
         e = _lm_residuals(z, X, vs, vs4, a2)
         ssq = np.where(act, (e * e).sum(-1), ssq)
         ssq_old = ssq.copy()
