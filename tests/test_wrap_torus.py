@@ -1,7 +1,8 @@
 """WrapTorus single-segment wrapping (kinematics/wrap_torus.py).
 
-* Against OpenSim 4.6 (in a process of its own): the two muscles of
-  tests/data/wrap_torus.osim (quadrant all and -x) over an elbow sweep
+* Against OpenSim 4.6 (in a process of its own): the muscles of
+  tests/data/wrap_torus.osim (quadrant all and -x, one or two PathWraps)
+  over an elbow sweep
   through forced wraps, a path through the hole that touches nothing, and
   no-wrap (quadrant) poses, their lengths and -dl/dq; and free random
   segments for every quadrant.
@@ -31,7 +32,9 @@ from wrap_cases import (
 )
 
 MODEL = "wrap_torus.osim"
-MUSCLES = ["ring", "ring_side"]
+# ring_two's second PathWrap never wraps: its length is the torus wrap with
+# OpenSim's several-wraps refinement.
+MUSCLES = ["ring", "ring_side", "ring_two"]
 QUADRANTS = ["all", (0, 1), (1, -1), (2, 1)]
 INNER, OUTER = 0.012, 0.04  # random-segment torus [m]
 
@@ -78,7 +81,10 @@ def test_elbow_lengths_and_moment_arms_match_opensim(tmp_path):
     kinds = set()
     for name in MUSCLES:
         seg = elbow_segments(MODEL, name, theta)
-        wraps = [wrap_torus(seg.obj, p, s) for p, s in zip(seg.p, seg.s, strict=True)]
+        wraps = [
+            wrap_torus(seg.obj, p, s, several_wraps=seg.several_wraps)
+            for p, s in zip(seg.p, seg.s, strict=True)
+        ]
         mine = np.array([path_length(p, s, w) for p, s, w in zip(seg.p, seg.s, wraps, strict=True)])
         assert np.abs(mine - ref[name]).max() < LENGTH_TOL, name
         kinds |= {"touches" if tangent_points(w) else w.status for w in wraps[:n]}

@@ -43,8 +43,9 @@ def elbow(name: str) -> tuple[Model, Skeleton]:
 @dataclass(frozen=True)
 class ElbowSegments:
     """A two-point muscle of an elbow model at angles `theta` (n,) [rad], in
-    its wrap object's frame: ends p, s (n, 3) [m] and ds/dtheta (n, 3)
-    [m/rad] (the origin is on ground: dp/dtheta = 0)."""
+    its (first) wrap object's frame: ends p, s (n, 3) [m] and ds/dtheta
+    (n, 3) [m/rad] (the origin is on ground: dp/dtheta = 0); whether the
+    path has several PathWraps."""
 
     theta: np.ndarray
     p: np.ndarray
@@ -52,6 +53,7 @@ class ElbowSegments:
     ds_dtheta: np.ndarray
     obj: object
     method: str
+    several_wraps: bool
 
 
 def fixed_points(skel: Skeleton, q: np.ndarray, muscle: str, kinematics=None) -> np.ndarray:
@@ -71,14 +73,16 @@ def elbow_segments(model_name: str, muscle: str, theta: np.ndarray) -> ElbowSegm
     model, skel = elbow(model_name)
     q = np.asarray(theta, dtype=float).reshape(-1, 1)
     m = model.muscle(muscle)
-    (wrap,) = m.wraps
+    wrap = m.wraps[0]
     obj = next(o for o in model.wrap_objects if o.name == wrap.wrap_object)
     assert obj.body == "ground", "the elbow models' wrap objects are on ground"
     x = fixed_points(skel, q, muscle)  # (n, 2, 3) in ground
     rot, origin = obj.frame.rotation, obj.frame.translation
     to_frame = lambda v: (v - origin) @ rot  # noqa: E731  (R^T (v - o), row-wise)
     ds = np.cross(JOINT_AXIS, x[:, 1]) @ rot
-    return ElbowSegments(q[:, 0], to_frame(x[:, 0]), to_frame(x[:, 1]), ds, obj, wrap.method)
+    return ElbowSegments(
+        q[:, 0], to_frame(x[:, 0]), to_frame(x[:, 1]), ds, obj, wrap.method, len(m.wraps) > 1
+    )
 
 
 def random_segments(rng, n: int, near: float, far: tuple[float, float]):
