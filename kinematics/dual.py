@@ -1,11 +1,12 @@
 """Values carried with their first derivatives (forward-mode differentiation).
 
-The wrap algorithms (:mod:`.wrap_ellipsoid`, :mod:`.wrap_torus`) are chains
-of many small geometric steps over arrays of segments; writing every step
-once on :class:`Dual` numbers gives each step's value and its derivatives
-with respect to the segment's end points from the same formula. Iterative
-steps (roots of polynomials) are solved on values and get their
-derivatives from the implicit function theorem (:func:`implicit_root`).
+The ellipsoid wrap (:mod:`.wrap_ellipsoid`) is a chain of many small
+geometric steps over arrays of segments; writing every step once on
+:class:`Dual` numbers gives each step's value and its derivatives with
+respect to the segment's end points from the same formula. Iterative steps
+(roots of polynomials) are solved on values; their derivatives come from
+the implicit function theorem or from the iterations themselves. (The
+torus, built on the complex-step-safe cylinder, uses complex steps.)
 
 A :class:`Dual` holds ``value`` of shape ``S`` and ``grad`` of shape
 ``(K,) + S``: the derivative of every entry with respect to K inputs, the
@@ -28,7 +29,6 @@ __all__ = [
     "cos",
     "cross",
     "dot",
-    "implicit_root",
     "norm",
     "normalize",
     "sin",
@@ -132,10 +132,6 @@ class Dual:
         v[mask] = other.value
         g[:, mask] = other.grad
         return Dual(v, g)
-
-    def const(self) -> np.ndarray:
-        """The value alone (derivatives dropped)."""
-        return self.value
 
 
 def variables(*arrays: np.ndarray) -> tuple[Dual, ...]:
@@ -274,12 +270,3 @@ def normalize(a: Dual) -> Dual:
     inv = 1.0 / Dual(np.where(tiny, 1.0, n.value), n.grad)
     unit = a * Dual(inv.value[..., None], inv.grad[..., None])
     return where(tiny[..., None], 0.0, unit)
-
-
-def implicit_root(t: np.ndarray, residual, slope: np.ndarray) -> Dual:
-    """The root `t` of ``residual(t) = 0`` as a Dual: `residual` evaluated at
-    the constant `t` must return a Dual whose derivatives are those of the
-    residual with respect to the inputs (its other arguments), `slope` is
-    d residual / dt there; then dt = -d residual / slope."""
-    r = residual(t)
-    return Dual(t, -r.grad / slope)
