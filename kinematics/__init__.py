@@ -7,7 +7,9 @@ Pinocchio.
 - :mod:`~mrsolve.kinematics.path_wrapping`: paths over wrap objects, as
   OpenSim builds them; :mod:`~mrsolve.kinematics.wrap_segment` (the
   single-segment interface), :mod:`~mrsolve.kinematics.wrap_cylinder`,
-  :mod:`~mrsolve.kinematics.wrap_sphere`: the surfaces;
+  :mod:`~mrsolve.kinematics.wrap_sphere`,
+  :mod:`~mrsolve.kinematics.wrap_ellipsoid`, :mod:`~mrsolve.kinematics.wrap_torus`:
+  the surfaces;
   :mod:`~mrsolve.kinematics.path_switches`: where wrapped paths switch;
 - :mod:`~mrsolve.kinematics.couplers`: coordinate couplers (the coupler
   Jacobian, moment arms on the constraint manifold);
@@ -38,7 +40,9 @@ from .pipeline import (
 )
 from .skeleton import Skeleton
 from .storage import Table, read_table, write_sto
+from .wrap_ellipsoid import wrap_ellipsoid, wrap_ellipsoid_batch
 from .wrap_segment import SegmentWrap, wrap_segment
+from .wrap_torus import torus_rows, wrap_torus
 
 __all__ = [
     "AppliedLoad",
@@ -66,7 +70,11 @@ __all__ = [
     "path_points",
     "read_ik_setup",
     "read_table",
+    "torus_rows",
+    "wrap_ellipsoid",
+    "wrap_ellipsoid_batch",
     "wrap_segment",
+    "wrap_torus",
     "write_ik_results",
     "write_sto",
 ]

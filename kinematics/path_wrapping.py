@@ -49,11 +49,13 @@ with one wrap.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
-from mrsolve.models.model import Muscle, WrapCylinder, WrapObject, WrapSphere
+from mrsolve.models.model import Muscle, WrapCylinder, WrapEllipsoid, WrapObject, WrapSphere
 
 from .wrap_cylinder import cylinder_rows
+from .wrap_ellipsoid import wrap_ellipsoid_batch
 from .wrap_math import COMPLEX_STEP, norm, rotate
 from .wrap_segment import DRAW_STEP, STATUS_CODES, WrapRows, segment_caller
 from .wrap_sphere import sphere_rows
@@ -437,7 +439,12 @@ def _run(requests: list[_Request], source: str) -> list[WrapRows]:
         if out[k] is None:
             several = q.path.nk > 1
             method = q.path.muscle.wraps[q.k].method
-            out[k] = _segment_rows(segment_caller(q.obj, method, several, source), q.p, q.s)
+            if type(q.obj) is WrapEllipsoid:
+                # One vectorized call for all of the request's segments.
+                batch = partial(wrap_ellipsoid_batch, q.obj, method=method)
+                out[k] = _segment_rows(None, q.p, q.s, batch)
+            else:
+                out[k] = _segment_rows(segment_caller(q.obj, method, several, source), q.p, q.s)
     return out
 
 
@@ -682,16 +689,19 @@ def _arcs(rows: _Rows, rr: np.ndarray, k: int) -> list[np.ndarray]:
     return arcs
 
 
-def _segment_rows(call, p, s) -> WrapRows:
-    """WrapRows from a single-segment function, called once per distinct
-    (real) segment. Its tangent points move with the wrap body; the arc's
-    imaginary part makes the wrapped segment's length change by
-    dlength_dp . dp + dlength_ds . ds, the complex step of the segment
-    gradients."""
+def _segment_rows(call, p, s, batch=None) -> WrapRows:
+    """WrapRows from a single-segment function `call` (or `batch`, the same
+    for many segments at once), called once per distinct (real) segment.
+    Its tangent points move with the wrap body; the arc's imaginary part
+    makes the wrapped segment's length change by dlength_dp . dp +
+    dlength_ds . ds, the complex step of the segment gradients."""
     pr, sr = np.real(p), np.real(s)
     keys, inverse = np.unique(np.concatenate([pr, sr], axis=1), axis=0, return_inverse=True)
     inverse = np.reshape(inverse, -1)
-    results = [call(key[:3], key[3:]) for key in keys]
+    if batch is not None:
+        results = list(batch(keys[:, :3], keys[:, 3:]))
+    else:
+        results = [call(key[:3], key[3:]) for key in keys]
     n = p.shape[0]
     status = np.array([STATUS_CODES[results[u].status] for u in inverse])
     r1 = np.array([results[u].r1 for u in inverse]).reshape(n, 3)

@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from mrsolve.models.exceptions import UnsupportedElementError
 from mrsolve.models.model import WrapCylinder, WrapEllipsoid, WrapObject, WrapSphere, WrapTorus
 
 from .wrap_math import COMPLEX_STEP, norm, rotate
@@ -187,25 +186,10 @@ _FUNCTIONS: dict[type, tuple[str, str]] = {
 
 
 def segment_function(obj: WrapObject, source: str = "") -> SegmentFunction:
-    """The single-segment function of `obj`'s type.
-
-    Raises:
-        UnsupportedElementError: its module is not there yet (ellipsoid and
-            torus are written separately), naming the wrap object and the
-            model file `source`.
-    """
+    """The single-segment function of `obj`'s type (`source`, the model file,
+    is kept for the callers' messages)."""
     module_name, name = _FUNCTIONS[type(obj)]
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as e:
-        if e.name != module_name:
-            raise
-        raise UnsupportedElementError(
-            source,
-            f"<{type(obj).__name__} name={obj.name!r}> on body {obj.body}",
-            f"{type(obj).__name__} wrapping is not implemented yet ({module_name} is missing)",
-        ) from None
-    return getattr(module, name)
+    return getattr(importlib.import_module(module_name), name)
 
 
 def wrap_segment(

@@ -46,9 +46,8 @@ class UnsupportedElementError(ModelFileError):
     """An element that changes the mechanics and is not modeled
     (:data:`mrsolve.models.osim.UNSUPPORTED`: kinematic constraints other than
     coordinate couplers of one coordinate, force elements other than
-    muscles), or a wrap type whose algorithm is not there yet. Pass
-    ``ignore_unsupported=True`` (CLI ``--ignore-unsupported``) to drop the
-    former with a warning instead."""
+    muscles). Pass ``ignore_unsupported=True`` (CLI ``--ignore-unsupported``)
+    to drop it with a warning instead."""
 
 
 class OptionError(MrsolveError, ValueError):

@@ -8,10 +8,8 @@ OpenSim 4.6's DeGrooteFregly2016Muscle (stored numbers, and live when the
 The ``opensim`` wheel bundles its own ``libcasadi.so.3.7``, which cannot share
 a process with the ``casadi`` wheel's (whichever loads second fails to
 import). So live OpenSim numbers come from a subprocess running
-``_OPENSIM_SCRIPT``, and, unless CasADi is already loaded (or OpenSim absent),
-the ``test_casadi_*`` tests run in a fresh pytest process started by
-:func:`test_casadi_in_fresh_process` rather than here, where importing CasADi
-would make the in-process OpenSim parity tests of other modules skip.
+``_OPENSIM_SCRIPT``; CasADi is imported here (tests/conftest.py imports it
+first in every test session).
 """
 
 from __future__ import annotations
@@ -21,7 +19,6 @@ import importlib
 import importlib.util
 import json
 import math
-import os
 import subprocess
 import sys
 
@@ -91,16 +88,7 @@ PARITY_STATE_TOL = 1e-10
 
 RNG_SEED = 20160101
 
-_CASADI_ENV = "MRSOLVE_TEST_CASADI_IN_PROCESS"
-CASADI_IN_PROCESS = (
-    os.environ.get(_CASADI_ENV) == "1"
-    or "casadi" in sys.modules
-    or importlib.util.find_spec("opensim") is None
-)
-ca = importlib.import_module("casadi") if CASADI_IN_PROCESS else None
-needs_casadi = pytest.mark.skipif(
-    not CASADI_IN_PROCESS, reason="run by test_casadi_in_fresh_process (CasADi vs OpenSim)"
-)
+import casadi as ca  # noqa: E402 (after the constants above)
 
 
 def _close(ours, theirs, tol) -> float:
@@ -438,49 +426,6 @@ def _point(p: MuscleParameters, index: int = 0) -> dict[str, np.ndarray]:
     return s
 
 
-def _environment_without_opensim_libraries() -> dict[str, str]:
-    """os.environ without the opensim package folder that ``import opensim``
-    prepends to LD_LIBRARY_PATH (a child would load its libcasadi)."""
-    env = dict(os.environ)
-    spec = importlib.util.find_spec("opensim")
-    folders = {os.path.realpath(f) for f in (spec.submodule_search_locations or [])}
-    kept = [
-        f
-        for f in env.get("LD_LIBRARY_PATH", "").split(os.pathsep)
-        if f and os.path.realpath(f) not in folders
-    ]
-    if kept:
-        env["LD_LIBRARY_PATH"] = os.pathsep.join(kept)
-    else:
-        env.pop("LD_LIBRARY_PATH", None)
-    return env
-
-
-def test_casadi_in_fresh_process() -> None:
-    if CASADI_IN_PROCESS:
-        pytest.skip("the CasADi tests run in this process")
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pytest",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-            __file__,
-            "-k",
-            "test_casadi_ and not fresh_process",
-        ],
-        env={**_environment_without_opensim_libraries(), _CASADI_ENV: "1"},
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert run.returncode == 0, run.stdout + run.stderr
-    assert " passed" in run.stdout and "skipped" not in run.stdout, run.stdout
-
-
-@needs_casadi
 @pytest.mark.parametrize("sym", ["SX", "MX"])
 @pytest.mark.parametrize("name", list(FUNCTIONS))
 def test_casadi_matches_numpy(name: str, sym: str) -> None:
@@ -495,7 +440,6 @@ def test_casadi_matches_numpy(name: str, sym: str) -> None:
         _close(got, expected, BACKEND_TOL)
 
 
-@needs_casadi
 def test_casadi_rigid_tendon_and_curves_match_numpy() -> None:
     p = _params(PAPER)
     s = _point(p)
@@ -525,7 +469,6 @@ def test_casadi_rigid_tendon_and_curves_match_numpy() -> None:
             _close(np.asarray(f.map(arg.size)(arg)).ravel(), curve(arg, curves), BACKEND_TOL)
 
 
-@needs_casadi
 def test_casadi_broadcasts_muscle_columns_over_time() -> None:
     p = _params()
     a, lM = ca.SX.sym("a", 3, 4), ca.SX.sym("lM", 3, 4)
@@ -537,7 +480,6 @@ def test_casadi_broadcasts_muscle_columns_over_time() -> None:
     _close(np.asarray(got), f2(p, s["a"], s["lM"], s["lMT"]).T, BACKEND_TOL)
 
 
-@needs_casadi
 @pytest.mark.parametrize("name", list(FUNCTIONS))
 @pytest.mark.parametrize("curves", [PAPER, OPENSIM], ids=lambda c: c.name)
 def test_casadi_jacobian_matches_differences(name: str, curves: CurveSet) -> None:

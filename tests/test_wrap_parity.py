@@ -23,7 +23,6 @@ every reference frame:
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,7 +70,10 @@ CASES = {
     "rajagopal2016": ("subject_scaled_walk.osim", "ik_walk.mot", "grf_walk.xml"),
     "arm26": ("arm26.osim", "arm26_InverseKinematics.mot", None),
 }
-HAVE_ELLIPSOID = importlib.util.find_spec("mrsolve.kinematics.wrap_ellipsoid") is not None
+#: Which cases have what (only those cases run the tests that need it).
+WITH_ELLIPSOIDS = ("arm26",)
+WITH_COUPLERS = ("rajagopal2016",)
+WITH_LOADS = tuple(n for n, (_, _, loads) in CASES.items() if loads)
 
 
 @dataclass
@@ -95,15 +97,42 @@ def _ellipsoid_muscles(motion: Motion) -> tuple[str, ...]:
     )
 
 
+_CASES: dict[str, Case] = {}
+
+
+def _case(name: str) -> Case:
+    if name not in _CASES:
+        _CASES[name] = _build(name)
+    return _CASES[name]
+
+
 @pytest.fixture(scope="module", params=list(CASES))
 def case(request) -> Case:
-    name = request.param
+    return _case(request.param)
+
+
+@pytest.fixture(scope="module", params=WITH_ELLIPSOIDS)
+def ellipsoid_case(request) -> Case:
+    return _case(request.param)
+
+
+@pytest.fixture(scope="module", params=WITH_COUPLERS)
+def coupled_case(request) -> Case:
+    return _case(request.param)
+
+
+@pytest.fixture(scope="module", params=WITH_LOADS)
+def loaded_case(request) -> Case:
+    return _case(request.param)
+
+
+def _build(name: str) -> Case:
     folder = DATA / name
     model_file, ik_file, _ = CASES[name]
     motion = load_motion(folder / model_file, folder / ik_file)
     ref = read_table(folder / "reference_opensim" / "muscle_tendon_length.sto")
     ellipsoid = _ellipsoid_muscles(motion)
-    muscles = tuple(m for m in motion.model.muscle_names if HAVE_ELLIPSOID or m not in ellipsoid)
+    muscles = motion.model.muscle_names
     idx = motion.window(ref.times[0], ref.times[-1])
     from mrsolve.kinematics.muscle_paths import path_geometry
 
@@ -193,11 +222,9 @@ def test_compute_moment_arm_of_unwrapped_muscles(case: Case):
     assert worst[0] <= MOMENT_ARM_TOL, worst[1]
 
 
-def test_ellipsoid_muscles(case: Case):
-    if not case.ellipsoid_muscles:
-        pytest.skip(f"{case.name} has no ellipsoid")
-    if not HAVE_ELLIPSOID:
-        pytest.skip("kinematics/wrap_ellipsoid.py is not there yet (written separately)")
+def test_ellipsoid_muscles(ellipsoid_case: Case):
+    case = ellipsoid_case
+    assert case.ellipsoid_muscles
     model = case.motion.model
     names = list(case.ellipsoid_muscles)
     cols = [case.muscles.index(m) for m in names]
@@ -212,10 +239,10 @@ def test_ellipsoid_muscles(case: Case):
         assert arm.max() <= ELLIPSOID_MOMENT_ARM_TOL
 
 
-def test_coupled_coordinates_are_read_in_radians(case: Case):
+def test_coupled_coordinates_are_read_in_radians(coupled_case: Case):
+    case = coupled_case
     model = case.motion.model
-    if not model.couplers:
-        pytest.skip(f"{case.name} has no coupler")
+    assert model.couplers
     names = model.coordinate_names
     for k in model.couplers:
         assert model.coordinate(k.dependent).motion_type == "coupled"
@@ -229,18 +256,15 @@ def test_coupled_coordinates_are_read_in_radians(case: Case):
 
 
 def test_geometry_files_and_switches(case: Case):
-    if case.ellipsoid_muscles and not HAVE_ELLIPSOID:
-        pytest.skip("kinematics/wrap_ellipsoid.py is not there yet (written separately)")
     geo, times = geometry_tables(case.motion)
     wrapped = {m.name for m in case.motion.model.muscles if m.wraps}
     assert {s.muscle for s in geo.switches} <= wrapped
     assert all(0 < s.frame < times.size for s in geo.switches)
 
 
-def test_inverse_dynamics(case: Case):
+def test_inverse_dynamics(loaded_case: Case):
+    case = loaded_case
     loads = CASES[case.name][2]
-    if loads is None:
-        pytest.skip(f"{case.name}: no reference inverse dynamics with loads")
     ref = _ref(case, "inverse_dynamics.sto")
     ours = inverse_dynamics_table(
         case.motion, case.folder / loads, ref.times[0], ref.times[-1], cutoff_hz=ID_CUTOFF_HZ
@@ -313,7 +337,7 @@ LAGRANGE_STEP = 1e-6
 LAGRANGE_TOL = 1e-7
 
 
-def test_knee_velocity_terms_follow_the_mass_matrix(case: Case):
+def test_knee_velocity_terms_follow_the_mass_matrix(coupled_case: Case):
     """Rajagopal's inverse dynamics differs from OpenSim's by up to 0.4 N RMS
     (test_inverse_dynamics): with only the knee moving, OpenSim's generalized
     forces differ from mrsolve's by 0.39 N at pelvis_tx for 3 rad/s, while
@@ -322,11 +346,10 @@ def test_knee_velocity_terms_follow_the_mass_matrix(case: Case):
     symbols, u = qdot); mrsolve's satisfy them, so the difference lies in
     OpenSim's velocity terms for the walker knee (a CustomJoint whose
     rotations are splines of the knee angle)."""
-    if case.name != "rajagopal2016":
-        pytest.skip("the walker knee is Rajagopal's")
     import pinocchio as pin
     from mrsolve.kinematics.inverse_dynamics import inverse_dynamics
 
+    case = coupled_case
     skel, names = case.motion.skeleton, case.motion.model.coordinate_names
     q0 = case.motion.q[75]
     knee, nc = names.index("knee_angle_r"), len(names)

@@ -80,10 +80,8 @@ SEED = 20241105
 RADIUS = 0.02  # of the test surfaces [m]
 HALF_RADIUS = 0.5 * RADIUS
 
-MISSING = {
-    name: importlib.util.find_spec(f"mrsolve.kinematics.{name}") is None
-    for name in ("wrap_ellipsoid", "wrap_torus")
-}
+#: The modules of the iterative wrap types.
+ITERATIVE = ("wrap_ellipsoid", "wrap_torus")
 # Muscles of wrapping.osim over ellipsoids or tori, and the module they need.
 NEEDS = {"over_egg": "wrap_ellipsoid", "through_ring": "wrap_torus"}
 
@@ -164,17 +162,6 @@ def test_statuses():
     assert forced.status == "wrapped" and forced.r1[0] > 0 and forced.r2[0] > 0
     unwrapped = SegmentWrap.unwrapped("no_wrap")
     assert not unwrapped.wraps and np.isnan(unwrapped.r1).all()
-
-
-def test_dispatch_names_missing_modules():
-    for name, missing in MISSING.items():
-        if not missing:
-            continue
-        model = read_osim(MODEL)
-        obj = model.wrap_object("forearm_egg" if name == "wrap_ellipsoid" else "ring")
-        with pytest.raises(Exception, match="not implemented yet") as info:
-            wrap_segment(obj, np.zeros(3), np.ones(3))
-        assert obj.name in str(info.value)
 
 
 # ---- single segments: gradients --------------------------------------------------------
@@ -329,10 +316,8 @@ def test_lengths_match_opensim():
     assert (geo.length[:, names.index("behind_ball")] < 0).any()
 
 
-@pytest.mark.parametrize("needing", list(MISSING))
+@pytest.mark.parametrize("needing", ITERATIVE)
 def test_ellipsoid_and_torus_lengths_match_opensim(needing: str):
-    if MISSING[needing]:
-        pytest.skip(f"kinematics/{needing}.py is not there yet (written separately)")
     _, skel = _small()
     ref = _opensim()
     names = _muscles(needing=needing)
