@@ -30,6 +30,7 @@ __all__ = [
     "cos",
     "sin",
     "where",
+    "clip",
 ]
 
 #: A float, a ``numpy.ndarray`` or a CasADi ``SX``/``MX``/``DM``.
@@ -72,6 +73,15 @@ sinh = _dispatched("sinh", "sinh")
 arcsinh = _dispatched("arcsinh", "asinh")
 cos = _dispatched("cos", "cos")
 sin = _dispatched("sin", "sin")
+
+
+def clip(x: Value, lo: float, hi: float) -> Value:
+    """Elementwise `x` limited to [lo, hi]: ``fmin(fmax(x, lo), hi)`` for
+    CasADi values, ``numpy.clip`` otherwise."""
+    if is_casadi(x):
+        ca = sys.modules["casadi"]
+        return ca.fmin(ca.fmax(x, lo), hi)
+    return np.clip(x, lo, hi)
 
 
 def where(condition: Value, x: Value, y: Value) -> Value:

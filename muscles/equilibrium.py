@@ -26,7 +26,7 @@ in, CasADi out.
 
 from __future__ import annotations
 
-from .backend import Value, as_value, sqrt
+from .backend import Value, as_value, clip, sqrt
 from .curves import (
     CurveSet,
     active_force_length,
@@ -141,11 +141,18 @@ def _no_damping(p: MuscleParameters, what: str) -> None:
         )
 
 
+#: The force-velocity multiplier is limited to this range before inverting
+#: it in the explicit formulations: the physical range is (0, ~1.8), and far
+#: outside it (a weakly active, much stretched fiber at a starting point
+#: gives 1e3 and more) the inverse's sinh overflows to inf [-].
+FORCE_VELOCITY_RANGE = (-10.0, 10.0)
+
+
 def _fiber_velocity_from_force(c: CurveSet, a: Value, lM: Value, FT: Value, cos: Value) -> Value:
     """vM~ [-] at which the fiber balances tendon force FT~ [-] (eqs. S19,
     S14, S13); requires a f_act(lM~) > 0."""
     fv = (FT / cos - passive_force_length(lM, c)) / (a * active_force_length(lM, c))
-    return force_velocity_inverse(fv, c)
+    return force_velocity_inverse(clip(fv, *FORCE_VELOCITY_RANGE), c)
 
 
 def _fiber_velocity_from_tendon(p: MuscleParameters, vMT: Value, vT: Value, cos: Value) -> Value:
