@@ -7,10 +7,12 @@
 - :mod:`~mrsolve.models.function_xml`: reading them from `.osim` elements;
 - :mod:`~mrsolve.models.chain`, :mod:`~mrsolve.models.urdf`: joints as URDF;
 - :mod:`~mrsolve.models.convert`: URDF + muscle JSON + STL meshes;
+- :mod:`~mrsolve.models.conversion_reader`: a conversion read back -> :class:`Model`;
 - :mod:`~mrsolve.models.meshes`: VTP meshes;
 - :mod:`~mrsolve.models.exceptions`: the errors, one root class.
 """
 
+from .conversion_reader import read_conversion
 from .convert import Conversion, cached_conversion, convert
 from .exceptions import DataFileError, ModelFileError, MrsolveError, UnsupportedElementError
 from .model import (
@@ -52,6 +54,7 @@ __all__ = [
     "WrapTorus",
     "cached_conversion",
     "convert",
+    "read_conversion",
     "read_osim",
     "read_urdf",
 ]

@@ -2,15 +2,38 @@
 
 - ``<name>.urdf``: links (the bodies, with mass, inertia and meshes) and
   one-degree-of-freedom joints (see :mod:`mrsolve.models.chain`);
-- ``<name>.muscles.json``: the coordinates, the coupling of every URDF joint
-  to the coordinate that drives it (e.g. the tibia translations as splines of
-  the knee angle), the muscles with their parameters and path points
-  (fixed, conditional and moving), and the markers;
+- ``<name>.muscles.json``: the model's joints (which URDF joints make each
+  one), the coordinates, the coupling of every URDF joint to the coordinate
+  that drives it (e.g. the tibia translations as splines of the knee angle),
+  the muscles with their parameters, path points (fixed, conditional and
+  moving) and PathWraps, the markers, the wrap objects (type, body, frame,
+  dimensions, quadrant, active) and the coordinate couplers;
 - ``meshes/*.stl``: the bone meshes converted from VTP, referenced from the
   URDF visuals with their scale factors.
 
 Every file is written to a temporary name first and renamed, so an
 interrupted conversion leaves no half-written file.
+:func:`mrsolve.models.conversion_reader.read_conversion` reads the two files
+back into the same :class:`~mrsolve.models.model.Model` (same geometry).
+
+Muscle file format 2 (``format_version``; SI units, angles in rad), beside
+format 1's ``model``, ``source``, ``units``, ``gravity``, ``coordinates``,
+``couplings``, ``muscles``, ``markers`` and ``ignored``:
+
+- ``version``: the `.osim` document version;
+- ``joints``: per model joint (model order, so ``ground`` then their child
+  bodies are the model's bodies in order): ``name``, ``type`` (OpenSim class),
+  ``parent``, ``child``, ``coordinates`` and ``urdf_joints``, the URDF joints
+  that make it from parent to child (its moving ones, then the fixed one);
+- per muscle, ``ignore_tendon_compliance`` and ``wraps``: ``name``,
+  ``wrap_object``, ``method``, ``range`` (1-based path point indices);
+- ``wrap_objects``: ``name``, ``type`` (``WrapCylinder``, ``WrapSphere``,
+  ``WrapEllipsoid``, ``WrapTorus``), ``body``, ``frame`` (``translation``
+  [m] and row-major ``rotation`` matrix of the wrap frame in the body),
+  ``quadrant`` (``all``, ``+x`` ... ``-z``), ``active`` and the type's
+  dimensions (:data:`WRAP_DIMENSIONS`) [m];
+- ``couplers``: ``name``, ``dependent``, ``independent`` (a list),
+  ``scale_factor`` and ``function`` (``Function.to_dict()``).
 """
 
 from __future__ import annotations
@@ -28,14 +51,32 @@ from .chain import urdf_joints
 from .exceptions import ModelFileError
 from .files import write_atomic
 from .meshes import read_vtp, write_stl
-from .model import ConditionalPathPoint, Model, MovingPathPoint
+from .model import ConditionalPathPoint, Model, MovingPathPoint, Quadrant, WrapObject
 from .osim import read_osim
 from .paths import cache_dir
 from .urdf import urdf_xml
 
-__all__ = ["Conversion", "convert", "cached_conversion", "geometry_search_path", "muscle_document"]
+__all__ = [
+    "Conversion",
+    "FORMAT_VERSION",
+    "WRAP_DIMENSIONS",
+    "convert",
+    "cached_conversion",
+    "geometry_search_path",
+    "muscle_document",
+    "quadrant_name",
+]
 
-FORMAT_VERSION = 1
+#: Version of the muscle file's layout (2: joints, wrap objects, PathWraps,
+#: couplers).
+FORMAT_VERSION = 2
+#: The dimensions each wrap type writes, by OpenSim class name [m].
+WRAP_DIMENSIONS: dict[str, tuple[str, ...]] = {
+    "WrapCylinder": ("radius", "length"),
+    "WrapSphere": ("radius",),
+    "WrapEllipsoid": ("dimensions",),
+    "WrapTorus": ("inner_radius", "outer_radius"),
+}
 
 
 @dataclass(frozen=True)
@@ -86,8 +127,51 @@ def _vec(a) -> list[float]:
     return [float(v) for v in np.ravel(a)]
 
 
+def quadrant_name(quadrant: Quadrant) -> str:
+    """OpenSim's name of a quadrant: ``all``, ``+x``, ``-y``, ..."""
+    if quadrant == "all":
+        return "all"
+    axis, sign = quadrant
+    return f"{'+' if sign > 0 else '-'}{'xyz'[axis]}"
+
+
+def _wrap_object(w: WrapObject) -> dict:
+    kind = type(w).__name__
+    d = {
+        "name": w.name,
+        "type": kind,
+        "body": w.body,
+        "frame": {
+            "translation": _vec(w.frame.translation),
+            "rotation": [_vec(row) for row in w.frame.rotation],
+        },
+        "quadrant": quadrant_name(w.quadrant),
+        "active": w.active,
+    }
+    for key in WRAP_DIMENSIONS[kind]:
+        value = getattr(w, key)
+        d[key] = _vec(value) if np.ndim(value) else float(value)
+    return d
+
+
 def muscle_document(model: Model) -> dict:
-    """The muscle file's content (JSON-serialisable)."""
+    """The muscle file's content (JSON-serialisable; format in the module
+    documentation)."""
+    urdf = urdf_joints(model)
+    chains: dict[str, list[str]] = {j.name: [] for j in model.joints}
+    for u in urdf:
+        chains[u.model_joint].append(u.name)
+    joints = [
+        {
+            "name": j.name,
+            "type": j.type,
+            "parent": j.parent,
+            "child": j.child,
+            "coordinates": list(j.coordinates),
+            "urdf_joints": chains[j.name],
+        }
+        for j in model.joints
+    ]
     coords = [
         {
             "name": c.name,
@@ -108,7 +192,7 @@ def muscle_document(model: Model) -> dict:
             "coordinate": j.coordinate,
             "function": j.function.to_dict(),
         }
-        for j in urdf_joints(model)
+        for j in urdf
         if j.type != "fixed"
     ]
     muscles = []
@@ -141,20 +225,42 @@ def muscle_document(model: Model) -> dict:
                 "properties": m.properties,
                 "ignore_tendon_compliance": m.ignore_tendon_compliance,
                 "path": points,
+                "wraps": [
+                    {
+                        "name": w.name,
+                        "wrap_object": w.wrap_object,
+                        "method": w.method,
+                        "range": list(w.range),
+                    }
+                    for w in m.wraps
+                ],
             }
         )
     return {
         "format_version": FORMAT_VERSION,
         "model": model.name,
         "source": model.source,
+        "version": model.version,
         "units": "SI: m, kg, N, s; angles in rad",
         "gravity": _vec(model.gravity),
+        "joints": joints,
         "coordinates": coords,
         "couplings": couplings,
         "muscles": muscles,
         "markers": [
             {"name": mk.name, "body": mk.body, "location": _vec(mk.location)}
             for mk in model.markers
+        ],
+        "wrap_objects": [_wrap_object(w) for w in model.wrap_objects],
+        "couplers": [
+            {
+                "name": k.name,
+                "dependent": k.dependent,
+                "independent": list(k.independent),
+                "scale_factor": k.scale_factor,
+                "function": k.function.to_dict(),
+            }
+            for k in model.couplers
         ],
         "ignored": list(model.ignored),
     }
