@@ -1,10 +1,12 @@
 """Speed of building the Meshcat scene and the self-contained HTML page of a
-solve on gait2392 (92 muscles, all drawn; 20 bone meshes; two ground
-reaction forces).
+solve: gait2392 (92 muscles, all drawn; 20 bone meshes; two ground
+reaction forces) or rajagopal2016 (``--example rajagopal2016``: 80 muscles,
+42 of them over wrap cylinders, drawn along their arcs; 40 wrap surfaces;
+80 meshes).
 
 A script, not a test. Given a solve's output folder (default: it solves
-``mrsolve run --example gait2392 --intervals 30`` into a temporary folder
-first, about 20 s, not timed), it times, at the solve's own times and at
+``mrsolve run --example NAME --intervals 30`` into a temporary folder
+first, a few seconds, not timed), it times, at the solve's own times and at
 ``--frames`` (default 121) evenly spaced frames over the same window:
 
 (a) inputs: reading the model and motion, the cached conversion, the poses
@@ -20,7 +22,7 @@ cache), and prints the page size [MB].
 
 Usage::
 
-    python benchmarks/viz_speed.py [DIR] [--frames 121] [--repeats 3]
+    python benchmarks/viz_speed.py [DIR] [--example gait2392] [--frames 121] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ def _measure(folder: Path, frames: int | None, repeats: int, out: Path) -> None:
     what = "the solve's times" if frames is None else f"{frames} frames"
     print(f"{what}: {st['frames']} frames, {st['muscles']} muscles drawn", end=" ")
     print(f"({st['solved_muscles']} solved), {st['segments']} tube segments,", end=" ")
-    print(f"{st['meshes']} meshes, {st['force_arrows']} force arrows")
+    print(f"{st['meshes']} meshes, {st['wrap_surfaces']} wrap surfaces,", end=" ")
+    print(f"{st['force_arrows']} force arrows")
     parts = ", ".join(f"{k} {v:.3f} s" for k, v in inputs.seconds.items())
     print(f"  (a) inputs       {t_in:7.3f} s   ({parts})")
     print(f"  (b) scene        {t_scene:7.3f} s   ({len(scene.commands)} commands)")
@@ -70,16 +73,19 @@ def _measure(folder: Path, frames: int | None, repeats: int, out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("folder", nargs="?", help="a gait2392 solve's output folder")
+    ap.add_argument("folder", nargs="?", help="a solve's output folder")
+    ap.add_argument(
+        "--example", default="gait2392", help="the example to solve when no folder is given"
+    )
     ap.add_argument("--frames", type=int, default=121, help="resampled frame count")
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(a.folder) if a.folder else Path(tmp) / "solve"
         if not a.folder:
-            print("solving gait2392 (30 intervals) first ...", flush=True)
+            print(f"solving {a.example} (30 intervals) first ...", flush=True)
             subprocess.run(
-                [sys.executable, "-m", "mrsolve.viz.cli", "run", "--example", "gait2392"]
+                [sys.executable, "-m", "mrsolve.viz.cli", "run", "--example", a.example]
                 + ["--quiet", "--intervals", "30", "--out", str(folder)],
                 check=True,
                 stdout=subprocess.DEVNULL,

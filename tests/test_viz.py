@@ -6,22 +6,32 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
-from mrsolve.kinematics.muscle_paths import path_geometry, path_points
+from mrsolve.kinematics.muscle_paths import body_kinematics, path_geometry, path_points
 from mrsolve.kinematics.pipeline import load_motion
-from mrsolve.kinematics.storage import Table, write_sto
+from mrsolve.kinematics.wrap_segment import DRAW_STEP
 from mrsolve.ocp.examples import example
-from mrsolve.ocp.output import SCHEMA, VERSION, read_result
+from mrsolve.ocp.output import read_result
 from mrsolve.viz.cli import main
-from mrsolve.viz.colormap import BONE_COLOR, GREY, GRF_COLOR, VIRIDIS, colormap, is_high_end
+from mrsolve.viz.colormap import (
+    BONE_COLOR,
+    GREY,
+    GRF_COLOR,
+    VIRIDIS,
+    WRAP_COLOR,
+    WRAP_OPACITY,
+    colormap,
+    is_high_end,
+)
 from mrsolve.viz.html import network_references, static_html
-from mrsolve.viz.meshcat_commands import quaternions
-from mrsolve.viz.scene import build_scene
+from mrsolve.viz.meshcat_commands import quaternions, rgb_int
+from mrsolve.viz.scene import WRAP_NODE, build_scene, wrap_shape
 from mrsolve.viz.scene_inputs import scene_inputs
 from shared_data import needs_data
-from viz_data import scene_of, small_solve
+from viz_data import fake_result, scene_of, small_solve
 
 # ---- colormap ------------------------------------------------------------------------------
 
@@ -151,31 +161,9 @@ def test_frames_resample_the_window(small):
     assert scene.stats["frames"] == 50
 
 
-def _fake_result(folder, name: str, muscles: tuple[str, ...]):
-    """An output folder as a solve of `name` would write it, activations made up."""
-    ex = example(name)
-    folder.mkdir()
-    t = np.linspace(ex.t0, ex.t1, 30)
-    act = 0.5 + 0.5 * np.sin(np.outer(t, np.arange(1, len(muscles) + 1)))
-    write_sto(folder / "activations.sto", Table(t, muscles, act, name="activations"))
-    write_sto(folder / "tendon_forces.sto", Table(t, muscles, 300 * act, name="tendon_forces"))
-    summary = {
-        "schema": SCHEMA,
-        "version": VERSION,
-        "kind": "solve",
-        "t0": ex.t0,
-        "t1": ex.t1,
-        "muscles": list(muscles),
-        "coordinates": list(ex.coordinates),
-        "problem": ex.spec().to_dict(),
-    }
-    (folder / "summary.json").write_text(json.dumps(summary))
-    return folder
-
-
 @needs_data
 def test_complex_model_all_muscles_drawn(tmp_path):
-    folder = _fake_result(tmp_path / "r", "gait2392", ("soleus_r", "med_gas_r", "glut_med1_r"))
+    folder = fake_result(tmp_path / "r", "gait2392", ("soleus_r", "med_gas_r", "glut_med1_r"))
     scene = scene_of(folder, frames=121)
     page = static_html(scene)
     st = scene.stats
@@ -249,3 +237,223 @@ def test_run_then_view(tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path), "--view", "--no-wait"]) == 0
     out = capsys.readouterr().out
     assert "results in" in out and "open http://127.0.0.1:" in out
+
+
+# ---- wrap surfaces and wrapped muscles -----------------------------------------------------
+
+# Keyframes are float32: positions of a few metres carry ~2e-7 m, unit
+# quaternions ~6e-8; composed poses and points derived from them are good to
+# about 1e-6 (m, or [-] for rotation entries), so 1e-5 leaves a margin and
+# still catches any misplaced surface (their radii are centimetres).
+FLOAT32_TOL = 1e-5
+# A drawn muscle point counts as on a cylinder when its distance from the
+# axis is the radius within this [m]: the float32 keyframes (1e-5 m), and
+# far below the 2 mm spacing of the arc points or any chord's sagitta.
+ON_SURFACE_TOL = 5e-5
+# A path with one PathWrap drawn through arc points 2 mm apart is shorter
+# than its length by the chords' deficit, r theta^3 / 24 per step (theta =
+# 2 mm / r; 1e-6 m at r = 2 cm): under 1e-4 m for the arcs here. (With
+# several PathWraps l_MT is OpenSim's, measured with tangent points cached
+# before the last pass, millimetres from the final path that is drawn: see
+# mrsolve.kinematics.path_wrapping.)
+CHORD_TOL = 1e-4
+
+
+def _rotation(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) (x, y, z, w)."""
+    x, y, z, w = np.moveaxis(quat, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _tracks(scene, path: str) -> dict[str, np.ndarray]:
+    """The animation tracks of node `path` by property, (n, k) arrays."""
+    clip = next(c for c in scene.commands[-1]["animations"] if c["path"] == path)
+    n = scene.times.size
+    return {
+        t["name"][1:]: np.frombuffer(t["values"].data, dtype="<f4").reshape(n, -1).astype(float)
+        for t in clip["clip"]["tracks"]
+    }
+
+
+def _node_poses(scene, path: str) -> np.ndarray:
+    """(n, 4, 4) poses of an animated group node (in the root frame)."""
+    tr = _tracks(scene, path)
+    m = np.tile(np.eye(4), (scene.times.size, 1, 1))
+    m[:, :3, :3] = _rotation(tr["quaternion"])
+    m[:, :3, 3] = tr["position"]
+    return m
+
+
+def _objects(scene, prefix: str) -> dict[str, dict]:
+    return {
+        c["path"]: c["object"]
+        for c in scene.commands
+        if c["type"] == "set_object" and c["path"].startswith(prefix + "/")
+    }
+
+
+def _object_matrix(obj: dict) -> np.ndarray:
+    return np.array(obj["object"]["matrix"]).reshape(4, 4).T  # three.js: column-major
+
+
+def _drawn_polyline(scene, muscle: str, t: int) -> np.ndarray:
+    """The points of `muscle`'s tube at frame `t`, from its segments' tracks
+    (mid point, y turned onto the segment, length as y scale) [m]."""
+    base = f"{WRAP_NODE.rsplit('/', 1)[0]}/muscles/{muscle}/"
+    clips = [c for c in scene.commands[-1]["animations"] if c["path"].startswith(base)]
+    clips.sort(key=lambda c: int(c["path"][len(base) :].split("/")[0]))
+    ends = []
+    for clip in clips:
+        tr = _tracks(scene, clip["path"])
+        radius, length = tr["scale"][t, 0], tr["scale"][t, 1]
+        if radius < 1e-4:  # a hidden slot (this frame's path has fewer points)
+            continue
+        half = _rotation(tr["quaternion"][t]) @ np.array([0.0, 0.5 * length, 0.0])
+        ends.append((tr["position"][t] - half, tr["position"][t] + half))
+    a, b = np.array(ends).transpose(1, 0, 2)
+    np.testing.assert_allclose(a[1:], b[:-1], rtol=0, atol=FLOAT32_TOL)  # one polyline
+    return np.vstack([a, b[-1:]])
+
+
+@pytest.fixture(scope="module")
+def rajagopal(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("rajagopal") / "r"
+    fake_result(folder, "rajagopal2016", ("gasmed_r", "vasint_r", "soleus_r"))
+    inputs = scene_inputs(read_result(folder))
+    return {"folder": folder, "inputs": inputs, "scene": build_scene(inputs)}
+
+
+def test_wrap_shapes_follow_opensim_conventions():
+    from mrsolve.models.osim import read_osim
+
+    model = read_osim(Path(__file__).parent / "data" / "wrapping.osim")
+    shapes = {w.name: (w, *wrap_shape(w)) for w in model.wrap_objects}
+    w, geom, m = shapes["elbow_roll"]  # a cylinder: three.js y -> wrap frame z
+    assert geom["type"] == "CylinderGeometry" and geom["height"] == w.length
+    assert geom["radiusTop"] == geom["radiusBottom"] == w.radius
+    np.testing.assert_allclose(m[:3, :3] @ [0, 1, 0], w.frame.rotation @ [0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(m[:3, 3], w.frame.translation, atol=1e-15)
+    w, geom, m = shapes["ring"]  # TorusGeometry lies about its z, as OpenSim's torus
+    assert geom["type"] == "TorusGeometry"
+    assert (geom["radius"], geom["tube"]) == (w.outer_radius, w.inner_radius)
+    np.testing.assert_allclose(m, w.frame.matrix(), atol=0)
+    w, geom, m = shapes["forearm_egg"]  # a unit sphere scaled by the semi-axes
+    assert geom["type"] == "SphereGeometry" and geom["radius"] == 1.0
+    np.testing.assert_allclose(m[:3, :3], w.frame.rotation * w.dimensions, atol=1e-15)
+    w, geom, m = shapes["elbow_ball"]
+    assert geom["type"] == "SphereGeometry" and geom["radius"] == w.radius
+
+
+@needs_data
+def test_wrap_surfaces_drawn_for_every_active_object(rajagopal):
+    scene, model = rajagopal["scene"], rajagopal["inputs"].motion.model
+    active = [w for w in model.wrap_objects if w.active]
+    assert len(active) == 40 == scene.stats["wrap_surfaces"]
+    drawn = _objects(scene, WRAP_NODE)
+    assert len(drawn) == len(active)
+    for w in active:
+        obj = drawn[f"{WRAP_NODE}/{w.body}/{w.name}"]
+        geom, material = obj["geometries"][0], obj["materials"][0]
+        assert geom["type"] == "CylinderGeometry" and geom["radiusTop"] == w.radius
+        assert material["transparent"] is True and material["opacity"] == WRAP_OPACITY
+        assert material["color"] == rgb_int(WRAP_COLOR)
+    # Nothing else is under the node, so hiding it hides just the surfaces.
+    assert all(c["path"].startswith(WRAP_NODE) for c in scene.commands if "wrap" in c["path"])
+
+
+@needs_data
+def test_wrap_surfaces_follow_their_bodies(rajagopal):
+    inp, scene = rajagopal["inputs"], rajagopal["scene"]
+    model = inp.motion.model
+    # Body poses computed afresh, not taken from the scene's inputs.
+    fk = body_kinematics(inp.motion.skeleton, inp.q, jacobians=False)
+    drawn = _objects(scene, WRAP_NODE)
+    moved = 0
+    for w in (w for w in model.wrap_objects if w.active):
+        b = model.body_names.index(w.body)
+        body = np.tile(np.eye(4), (inp.times.size, 1, 1))
+        body[:, :3, :3], body[:, :3, 3] = fk.rotations[:, b], fk.origins[:, b]
+        shown = _node_poses(scene, f"{WRAP_NODE}/{w.body}") @ _object_matrix(
+            drawn[f"{WRAP_NODE}/{w.body}/{w.name}"]
+        )
+        np.testing.assert_allclose(shown, body @ wrap_shape(w)[1], rtol=0, atol=FLOAT32_TOL)
+        # The drawn cylinder's axis is the wrap frame's z in ground.
+        axis = fk.rotations[:, b] @ w.frame.rotation[:, 2]
+        np.testing.assert_allclose(shown[:, :3, 1], axis, rtol=0, atol=FLOAT32_TOL)
+        moved += np.ptp(shown[:, :3, 3], axis=0).max() > 0.1
+    assert moved == 40  # every surface travels with the walking subject
+
+
+def _cylinder_distance(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Distance of points (P, 3) from the axis (local y) of a drawn cylinder
+    at `pose` (4, 4), and their height along it [m]."""
+    local = (points - pose[:3, 3]) @ pose[:3, :3]
+    return np.hypot(local[:, 0], local[:, 2]), local[:, 1]
+
+
+@needs_data
+@pytest.mark.parametrize("name", ["gasmed_r", "semimem_r"])
+def test_wrapped_muscle_drawn_along_its_arcs(rajagopal, name):
+    """gasmed_r over the shank cylinder (every frame) and the femoral condyles
+    cylinder (20 of 30 frames), semimem_r over its condyles cylinder (15 of
+    30): the drawn polyline is path_points' (arc points included). Where the
+    path wraps a surface, its points on that surface are consecutive and
+    less than 2 DRAW_STEP apart (path_points divides each arc into steps of
+    at least DRAW_STEP): it follows the arc, where a chord would jump from
+    one tangent point to the other (gasmed_r's shank arc: at least 15
+    points). Where it does not wrap, no point is on the surface."""
+    inp, scene = rajagopal["inputs"], rajagopal["scene"]
+    model = inp.motion.model
+    muscle = model.muscle(name)
+    geo = path_geometry(inp.motion.skeleton, inp.q, muscles=(name,))
+    states = geo.wrap_states[name].wraps  # (n, K)
+    assert states.any(axis=0).all() and not states.all()
+    drawn = _objects(scene, WRAP_NODE)
+    expected = path_points(inp.motion.skeleton, inp.q, muscles=(name,))
+    on_arc = np.zeros_like(states, dtype=int)
+    for t in range(inp.times.size):
+        line = _drawn_polyline(scene, name, t)
+        np.testing.assert_allclose(line, expected[t][0], rtol=0, atol=FLOAT32_TOL)
+        if len(muscle.wraps) == 1:
+            length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
+            assert abs(length - geo.length[t, 0]) < CHORD_TOL
+        for k, pw in enumerate(muscle.wraps):
+            w = model.wrap_object(pw.wrap_object)
+            path = f"{WRAP_NODE}/{w.body}"
+            pose = _node_poses(scene, path)[t] @ _object_matrix(drawn[f"{path}/{w.name}"])
+            r, h = _cylinder_distance(line, pose)
+            on = np.flatnonzero(
+                (np.abs(r - w.radius) < ON_SURFACE_TOL) & (np.abs(h) <= 0.5 * w.length)
+            )
+            on_arc[t, k] = on.size
+            if states[t, k]:
+                assert on.size >= 2 and np.all(np.diff(on) == 1), (t, k, on)
+                gaps = np.linalg.norm(np.diff(line[on], axis=0), axis=1)
+                assert gaps.max() < 2 * DRAW_STEP + FLOAT32_TOL, (t, k, gaps)
+    assert (on_arc[~states] == 0).all(), on_arc
+    if name == "gasmed_r":  # its arc over the shank cylinder is 3 to 4 cm long
+        assert on_arc[:, 0].min() >= 15, on_arc
+
+
+@needs_data
+def test_scene_without_wrap_objects_has_no_surfaces(small):
+    scene = scene_of(small)
+    assert scene.stats["wrap_surfaces"] == 0
+    assert not _objects(scene, WRAP_NODE)
+    assert 'id="mrsolve-wraps"' not in static_html(scene)
+
+
+@needs_data
+def test_html_page_has_the_wrap_toggle(rajagopal):
+    page = static_html(rajagopal["scene"])
+    assert 'id="mrsolve-wraps" checked' in page and "wrap surfaces (40," in page
+    info = page.split('id="mrsolve-info">')[1].split("</script>")[0]
+    assert json.loads(info)["wrap_node"] == WRAP_NODE
+    assert network_references(page) == []

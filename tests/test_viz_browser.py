@@ -13,7 +13,11 @@ WebGL) screenshots it at two animation times given in the URL fragment
   :func:`mrsolve.viz.colormap.is_high_end`) at the active frame only.
 
 Controls: a blank page and the viewer with no scene (background only) give
-neither, so a page that fails to draw fails the test. Chromium's network
+neither, so a page that fails to draw fails the test.
+
+The wrap surfaces (rajagopal2016, made-up activations): its page differs
+from the same scene without them, bluer where they are; with ``wraps=off``
+in the fragment (which clicks the overlay's checkbox) it is that page. Chromium's network
 log must show no request from the page (a probe page that fetches a URL
 shows that such requests are seen).
 
@@ -35,9 +39,9 @@ from mrsolve.kinematics.storage import read_table
 from mrsolve.viz.cli import main
 from mrsolve.viz.colormap import is_high_end
 from mrsolve.viz.html import network_references, static_html
-from mrsolve.viz.scene import Scene
+from mrsolve.viz.scene import WRAP_NODE, Scene
 from shared_data import needs_data
-from viz_data import small_solve
+from viz_data import fake_result, scene_of, small_solve
 
 pytestmark = needs_data
 
@@ -196,10 +200,65 @@ def test_page_makes_no_requests(shots, tmp_path):
 
 
 def _scene_commands(exported) -> list[dict]:
-    from viz_data import scene_of
-
     return scene_of(exported["folder"]).commands
 
 
 def _empty_scene(commands: list[dict]) -> Scene:
     return Scene(commands, np.array([0.0, 1.0]), (0.0, 1.0), "empty", {})
+
+
+# ---- wrap surfaces ------------------------------------------------------------------
+
+# Pixels of two renderings that differ by more than this [0-255] differ
+# (anti-aliasing and dithering stay below it).
+PIXEL_DIFF = 12
+# At most this fraction of the region may differ between two renderings of
+# the same scene (WebGL rasterization is not bit-exact across page loads).
+SAME_FRACTION = 0.0005
+
+
+def _without_wraps(scene: Scene) -> Scene:
+    """The scene with no wrap surfaces (their objects and clips left out)."""
+    commands = []
+    for c in scene.commands:
+        if c.get("path", "").startswith(WRAP_NODE):
+            continue
+        if c["type"] == "set_animation":
+            clips = [a for a in c["animations"] if not a["path"].startswith(WRAP_NODE)]
+            c = {**c, "animations": clips}
+        commands.append(c)
+    return Scene(commands, scene.times, scene.window, scene.title, scene.stats)
+
+
+@pytest.fixture(scope="module")
+def wrap_shots(tmp_path_factory):
+    d = tmp_path_factory.mktemp("viz_wraps")
+    folder = fake_result(d / "r", "rajagopal2016", ("gasmed_r", "vasint_r", "soleus_r"))
+    page = d / "scene.html"
+    assert main(["view", str(folder), "--html", str(page)]) == 0
+    bare = d / "bare.html"
+    bare.write_text(static_html(_without_wraps(scene_of(folder))))
+    at = "t=0.3"
+    return {
+        "shown": screenshot(page, d / "shown.png", at),
+        "hidden": screenshot(page, d / "hidden.png", f"{at}&wraps=off"),
+        "none": screenshot(bare, d / "none.png", at),
+    }
+
+
+def _differ(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.abs(a.astype(int) - b.astype(int)).max(axis=-1)[REGION] > PIXEL_DIFF
+
+
+def test_wrap_surfaces_drawn(wrap_shots):
+    shown, none = wrap_shots["shown"], wrap_shots["none"]
+    differ = _differ(shown, none)
+    assert differ.mean() > 0.005, f"the surfaces change {differ.mean():.3%} of the region"
+    # Translucent steel blue over bones, muscles and background: bluer.
+    blue = lambda img: img[REGION][differ][:, 2].astype(int) - img[REGION][differ][:, 0]  # noqa: E731
+    assert (blue(shown) - blue(none)).mean() > 10
+
+
+def test_wrap_surfaces_hidden_by_the_checkbox(wrap_shots):
+    differ = _differ(wrap_shots["hidden"], wrap_shots["none"])
+    assert differ.mean() <= SAME_FRACTION, f"{differ.sum()} pixels differ"

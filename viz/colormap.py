@@ -16,6 +16,8 @@ __all__ = [
     "GREY",
     "GRF_COLOR",
     "BONE_COLOR",
+    "WRAP_COLOR",
+    "WRAP_OPACITY",
     "colormap",
     "css_gradient",
     "hex_color",
@@ -52,6 +54,11 @@ GREY = (0.55, 0.55, 0.55)
 GRF_COLOR = (0.86, 0.08, 0.12)
 #: Bone meshes.
 BONE_COLOR = (0.93, 0.90, 0.83)
+#: Wrap surfaces: a pale, unsaturated steel blue (neither bone, nor grey
+#: muscle, nor any viridis or force color), drawn translucent with this
+#: opacity so the muscle tubes on and behind them stay visible.
+WRAP_COLOR = (0.62, 0.72, 0.82)
+WRAP_OPACITY = 0.3
 
 
 def colormap(values) -> np.ndarray:

@@ -7,12 +7,16 @@ as base64 msgpack), with two changes: the commands are decoded and run
 synchronously in order (Meshcat's page runs each through ``fetch`` of a
 ``data:`` URL, whose promises settle in no guaranteed order, and an
 animation must come after the objects it moves), and an overlay shows the
-legend, the time and a play/pause button. Nothing is loaded from anywhere:
+legend, the time, a play/pause button and, when the scene has wrap
+surfaces, a checkbox that shows or hides them (the node
+:data:`mrsolve.viz.scene.WRAP_NODE`; Meshcat's own controls, top right,
+toggle every node too). Nothing is loaded from anywhere:
 :func:`network_references` lists any URL the page would fetch (none).
 
 The URL fragment controls the start: ``#t=0.58`` pauses the animation at
 0.58 s of animation time (seconds after the first frame), ``#paused`` starts
-it paused at 0.
+it paused at 0, ``wraps=off`` (``#t=0.58&wraps=off``) unticks the wrap
+surfaces' checkbox (hides them).
 """
 
 from __future__ import annotations
@@ -28,8 +32,8 @@ import umsgpack
 from mrsolve.models.exceptions import MrsolveError
 from mrsolve.models.files import write_atomic
 
-from .colormap import GREY, GRF_COLOR, css_gradient, hex_color
-from .scene import NEWTONS_PER_METRE, RADIUS_SOLVED, Scene
+from .colormap import GREY, GRF_COLOR, WRAP_COLOR, WRAP_OPACITY, css_gradient, hex_color
+from .scene import NEWTONS_PER_METRE, RADIUS_SOLVED, WRAP_NODE, Scene
 
 __all__ = ["static_html", "write_html", "network_references", "viewer_script"]
 
@@ -60,6 +64,7 @@ body { margin: 0; background: #2b2e35; }
 #mrsolve-overlay .swatch { display: inline-block; width: 22px; height: 8px;
   vertical-align: middle; margin-right: 6px; border: 1px solid #555; }
 #mrsolve-overlay button { font: inherit; padding: 1px 10px; margin-right: 8px; }
+#mrsolve-overlay input { vertical-align: middle; margin: 0 6px 0 0; }
 #mrsolve-time { font-variant-numeric: tabular-nums; }
 """
 
@@ -92,6 +97,17 @@ _SCRIPT = """
     show();
   };
   var hash = window.location.hash.replace(/^#/, "");
+  var wraps = document.getElementById("mrsolve-wraps");
+  function showWraps(visible) {
+    viewer.handle_command({
+      type: "set_property", path: info.wrap_node, property: "visible", value: visible
+    });
+  }
+  if (wraps) wraps.onchange = function () { showWraps(wraps.checked); };
+  if (/(?:^|&)wraps=off(?:&|$)/.test(hash)) {
+    if (!wraps) showWraps(false);
+    else if (wraps.checked) wraps.click();
+  }
   var m = /(?:^|&)t=([0-9.eE+-]+)/.exec(hash);
   if (m || /(?:^|&)paused(?:&|$)/.test(hash)) {
     anim.pause();
@@ -119,9 +135,20 @@ def _overlay(scene: Scene) -> str:
   <div><span class="swatch" style="background: {hex_color(GRF_COLOR)}"></span>ground reaction
     force, 1 m per {NEWTONS_PER_METRE:g} N</div>
   <div>tube radius {1000 * RADIUS_SOLVED:g} mm &times; (1 + F<sub>T</sub>/F<sub>M0</sub>)</div>
+  {_wrap_toggle(s.get("wrap_surfaces", 0))}
   <div style="margin-top: 6px"><button id="mrsolve-play">pause</button>
     <span id="mrsolve-time"></span></div>
 </div>"""
+
+
+def _wrap_toggle(count: int) -> str:
+    if not count:
+        return ""
+    return (
+        '<div><label><input type="checkbox" id="mrsolve-wraps" checked><span class="swatch" '
+        f'style="background: {hex_color(WRAP_COLOR)}"></span>wrap surfaces ({count}, '
+        f"opacity {WRAP_OPACITY:g})</label></div>"
+    )
 
 
 def static_html(scene: Scene, *, overlay: bool = True) -> str:
@@ -133,6 +160,7 @@ def static_html(scene: Scene, *, overlay: bool = True) -> str:
         "t0": t0,
         "t1": t1 if t1 > t0 else t0 + 1.0,
         "duration": scene.duration,
+        "wrap_node": WRAP_NODE,
     }
     body = _overlay(scene) if overlay else ""
     return f"""<!DOCTYPE html>

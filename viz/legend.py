@@ -8,7 +8,7 @@ import io
 
 import numpy as np
 
-from .colormap import GREY, GRF_COLOR, colormap
+from .colormap import GREY, GRF_COLOR, WRAP_COLOR, colormap
 
 __all__ = ["legend_png", "LEGEND_SIZE"]
 
@@ -16,9 +16,12 @@ __all__ = ["legend_png", "LEGEND_SIZE"]
 LEGEND_SIZE = (640, 250)
 
 
-def legend_png(solved: int, total: int, newtons_per_metre: float, radius_mm: float) -> bytes:
+def legend_png(
+    solved: int, total: int, newtons_per_metre: float, radius_mm: float, wraps: int = 0
+) -> bytes:
     """The legend: the activation colormap from 0 to 1 with ticks, the grey
-    of muscles not in the solution, the force arrows' color and scale."""
+    of muscles not in the solution, the force arrows' color and scale, and
+    (when the scene has `wraps` wrap surfaces) how to hide those."""
     from PIL import Image, ImageDraw, ImageFont
 
     w, h = LEGEND_SIZE
@@ -51,6 +54,8 @@ def legend_png(solved: int, total: int, newtons_per_metre: float, radius_mm: flo
     swatch(128, GREY, f"not in the solution ({total - solved} of {total} muscles)")
     swatch(160, GRF_COLOR, f"ground reaction force, 1 m per {newtons_per_metre:g} N")
     draw.text((20, 194), f"tube radius {radius_mm:g} mm x (1 + F_T / F_M0)", fill=ink, font=small)
+    if wraps:
+        swatch(222, WRAP_COLOR, f"{wraps} wrap surfaces: controls, mrsolve > wrap_surfaces")
     out = io.BytesIO()
     img.save(out, format="PNG")
     return out.getvalue()

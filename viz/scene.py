@@ -9,13 +9,25 @@ turned so that y points up in Meshcat (z up):
   the mesh offsets and scale factors of the model; a mesh the conversion does
   not have (and a massive body with no mesh at all) is drawn as a small
   ellipsoid at the body's centre of mass;
+- **wrap surfaces**: every active wrap object of the model at its body's
+  pose times its wrap frame: cylinders (OpenSim's axis is the wrap frame's
+  z; three.js cylinders run along y, so each is turned by +90 degrees about
+  x) of the object's radius and length, spheres, ellipsoids (a unit sphere
+  scaled by the semi-axes) and tori (three.js ``TorusGeometry``: ``radius``
+  is OpenSim's ``outer_radius``, the centre line, ``tube`` its
+  ``inner_radius``; both lie about z), translucent in one neutral color
+  (:data:`mrsolve.viz.colormap.WRAP_COLOR`, opacity
+  :data:`~mrsolve.viz.colormap.WRAP_OPACITY`, no depth writes), all under
+  the node :data:`WRAP_NODE` so they can be hidden at once (Meshcat's
+  controls; the HTML page's overlay has a checkbox);
 - **muscles**: every muscle of the model, as tubes (one cylinder per segment)
   along its current path points (:func:`mrsolve.kinematics.muscle_paths.
   path_points`: conditional points only while active, moving points where
-  they move). Muscles of the solution are colored by their activation with
-  viridis over [0, 1] (:mod:`mrsolve.viz.colormap`), tube radius
-  ``5 mm * (1 + F_T / F_M0)`` with the normalized tendon force capped at 1.5
-  (``thickness=False``: 8 mm); the others are grey, 4 mm;
+  they move, and over a wrap surface its arc, points about 2 mm apart on
+  the surface, not the chord). Muscles of the solution are colored by
+  their activation with viridis over [0, 1] (:mod:`mrsolve.viz.colormap`),
+  tube radius ``5 mm * (1 + F_T / F_M0)`` with the normalized tendon force
+  capped at 1.5 (``thickness=False``: 8 mm); the others are grey, 4 mm;
 - **ground reaction forces**: one red arrow per enabled external force of the
   loads file, from its point of application, 1 m per 1000 N
   (:data:`NEWTONS_PER_METRE`), hidden below 10 N;
@@ -47,8 +59,9 @@ from pathlib import Path
 
 import numpy as np
 import umsgpack
+from mrsolve.models.model import WrapCylinder, WrapEllipsoid, WrapObject, WrapSphere, WrapTorus
 
-from .colormap import BONE_COLOR, GREY, GRF_COLOR, colormap
+from .colormap import BONE_COLOR, GREY, GRF_COLOR, WRAP_COLOR, WRAP_OPACITY, colormap
 from .meshcat_commands import (
     ARROW_HEAD,
     UNIT_CYLINDER,
@@ -66,7 +79,7 @@ from .meshcat_commands import (
 )
 from .scene_inputs import SceneInputs
 
-__all__ = ["NEWTONS_PER_METRE", "RADIUS_SOLVED", "Scene", "build_scene"]
+__all__ = ["NEWTONS_PER_METRE", "RADIUS_SOLVED", "WRAP_NODE", "Scene", "build_scene", "wrap_shape"]
 
 #: Arrow length scale of the ground reaction forces [N per m].
 NEWTONS_PER_METRE = 1000.0
@@ -85,8 +98,13 @@ EMISSIVE = 0.45
 _HIDDEN = 1e-5
 
 # OpenSim ground (y up) -> Meshcat world (z up): a +90 degree turn about x.
+# The same turn takes a three.js cylinder's axis (y) onto OpenSim's (z).
 UP_AXES = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 _ROOT = "/meshcat/mrsolve"
+#: The node holding every wrap surface (hide it to hide them all).
+WRAP_NODE = f"{_ROOT}/wrap_surfaces"
+# Facets of the wrap surfaces: smooth enough at 5 cm, few enough triangles.
+_ROUND_SEGMENTS = 32
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,7 +117,8 @@ class Scene:
         window: (t0, t1) the reported window [s] (0 to 100 % of the cycle).
         title: What it shows.
         stats: Counts of what was drawn (bodies, meshes, fallback shapes,
-            muscles, solved muscles, tube segments, force arrows, frames).
+            wrap surfaces, muscles, solved muscles, tube segments, force
+            arrows, frames).
         seconds: Time spent per step [s].
     """
 
@@ -122,9 +141,8 @@ class Scene:
 # ---- scene -------------------------------------------------------------------
 
 
-def _bones(cmd: Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> None:
+def _bones(cmd: Commands, inp: SceneInputs, quats, tau: np.ndarray, stats: dict) -> None:
     model = inp.motion.model
-    quats = continuous(quaternions(inp.rotations))  # (n, B, 4)
     for b, body in enumerate(model.bodies):
         path = f"{_ROOT}/bodies/{safe_name(body.name)}"
         shapes = []
@@ -152,15 +170,76 @@ def _bones(cmd: Commands, inp: SceneInputs, tau: np.ndarray, stats: dict) -> Non
             # Model colors are mostly white; bones get one tint.
             rgb = BONE_COLOR if np.allclose(color, 1.0) else color
             cmd.set_object(f"{path}/{k}", "Mesh", geom, phong(rgb), matrix)
-        org, quat = inp.origins[:, b], quats[:, b]
-        if np.ptp(org, axis=0).max() < 1e-12 and np.ptp(quat, axis=0).max() < 1e-12:
-            m = np.eye(4)
-            m[:3, :3], m[:3, 3] = inp.rotations[0, b], org[0]
-            cmd.set_transform(path, m)
-        else:
-            cmd.animate(
-                path, tau, [("position", "vector3", org), ("quaternion", "quaternion", quat)]
-            )
+        _follow(cmd, path, inp, quats, b, tau)
+
+
+def _follow(cmd: Commands, path: str, inp: SceneInputs, quats: np.ndarray, b: int, tau) -> None:
+    """Move node `path` with body `b`: one transform if the body stays put,
+    else position and quaternion tracks (quats: (n, B, 4) continuous)."""
+    org, quat = inp.origins[:, b], quats[:, b]
+    if np.ptp(org, axis=0).max() < 1e-12 and np.ptp(quat, axis=0).max() < 1e-12:
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = inp.rotations[0, b], org[0]
+        cmd.set_transform(path, m)
+    else:
+        cmd.animate(path, tau, [("position", "vector3", org), ("quaternion", "quaternion", quat)])
+
+
+def wrap_shape(w: WrapObject) -> tuple[dict, np.ndarray]:
+    """The three.js geometry of wrap object `w` and its 4x4 placement in the
+    body frame (wrap frame times the geometry's own turn or scale) [m]."""
+    frame = w.frame.matrix()
+    if isinstance(w, WrapCylinder):
+        geometry = {
+            "type": "CylinderGeometry",
+            "radiusTop": w.radius,
+            "radiusBottom": w.radius,
+            "height": w.length,
+            "radialSegments": _ROUND_SEGMENTS,
+            "heightSegments": 1,
+            "openEnded": False,
+        }
+        turn = np.eye(4)
+        turn[:3, :3] = UP_AXES  # three.js y -> wrap frame z
+        return geometry, frame @ turn
+    if isinstance(w, WrapSphere):
+        return _sphere(w.radius), frame
+    if isinstance(w, WrapEllipsoid):
+        return _sphere(1.0), frame @ np.diag([*np.asarray(w.dimensions, dtype=float), 1.0])
+    if isinstance(w, WrapTorus):
+        geometry = {
+            "type": "TorusGeometry",
+            "radius": w.outer_radius,
+            "tube": w.inner_radius,
+            "radialSegments": _ROUND_SEGMENTS // 2,
+            "tubularSegments": 2 * _ROUND_SEGMENTS,
+        }
+        return geometry, frame
+    raise TypeError(f"no shape for wrap object type {type(w).__name__}")
+
+
+def _sphere(radius: float) -> dict:
+    return {
+        "type": "SphereGeometry",
+        "radius": radius,
+        "widthSegments": _ROUND_SEGMENTS,
+        "heightSegments": _ROUND_SEGMENTS // 2,
+    }
+
+
+def _wrap_surfaces(cmd: Commands, inp: SceneInputs, quats, tau: np.ndarray, stats: dict) -> None:
+    """Every active wrap object, grouped by body under WRAP_NODE; each body's
+    group moves with the body, the surfaces sit still in it."""
+    model = inp.motion.model
+    active = [w for w in model.wrap_objects if w.active]
+    material = phong(WRAP_COLOR, transparent=True, opacity=WRAP_OPACITY, depthWrite=False)
+    for body in dict.fromkeys(w.body for w in active):
+        group = f"{WRAP_NODE}/{safe_name(body)}"
+        _follow(cmd, group, inp, quats, model.body_names.index(body), tau)
+        for w in (w for w in active if w.body == body):
+            geometry, matrix = wrap_shape(w)
+            cmd.set_object(f"{group}/{safe_name(w.name)}", "Mesh", geometry, material, matrix)
+            stats["wrap_surfaces"] += 1
 
 
 def _muscles(
@@ -336,7 +415,11 @@ def _legend(cmd: Commands, stats: dict) -> None:
     from .legend import LEGEND_SIZE, legend_png
 
     png = legend_png(
-        stats["solved_muscles"], stats["muscles"], NEWTONS_PER_METRE, 1000 * RADIUS_SOLVED
+        stats["solved_muscles"],
+        stats["muscles"],
+        NEWTONS_PER_METRE,
+        1000 * RADIUS_SOLVED,
+        stats["wrap_surfaces"],
     )
     width = 0.75
     height = width * LEGEND_SIZE[1] / LEGEND_SIZE[0]
@@ -378,12 +461,14 @@ def build_scene(
     inp = inputs
     tau = inp.times - inp.times[0]
     stats = dict.fromkeys(
-        ("bodies", "meshes", "fallback_shapes", "muscles", "solved_muscles", "segments"), 0
+        ("bodies", "meshes", "fallback_shapes", "wrap_surfaces", "muscles", "solved_muscles"), 0
     )
-    stats["force_arrows"] = 0
+    stats["segments"] = stats["force_arrows"] = 0
     cmd = Commands()
     _view(cmd, inp, tau)
-    _bones(cmd, inp, tau, stats)
+    quats = continuous(quaternions(inp.rotations))  # (n, B, 4)
+    _bones(cmd, inp, quats, tau, stats)
+    _wrap_surfaces(cmd, inp, quats, tau, stats)
     _muscles(cmd, inp, tau, thickness, stats)
     _forces(cmd, inp, tau, stats)
     if legend:
