@@ -10,9 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mrsolve.kinematics.couplers import dependent_values
 from mrsolve.kinematics.muscle_paths import body_kinematics, path_geometry, path_points
-from mrsolve.kinematics.pipeline import load_motion
+from mrsolve.kinematics.pipeline import Motion, load_motion
+from mrsolve.kinematics.skeleton import Skeleton
+from mrsolve.kinematics.storage import Table
 from mrsolve.kinematics.wrap_segment import DRAW_STEP
+from mrsolve.models.osim import read_osim
 from mrsolve.ocp.examples import example
 from mrsolve.ocp.output import read_result
 from mrsolve.viz.cli import main
@@ -29,7 +33,7 @@ from mrsolve.viz.colormap import (
 from mrsolve.viz.html import network_references, static_html
 from mrsolve.viz.meshcat_commands import quaternions, rgb_int
 from mrsolve.viz.scene import WRAP_NODE, build_scene, wrap_shape
-from mrsolve.viz.scene_inputs import scene_inputs
+from mrsolve.viz.scene_inputs import SceneInputs, scene_inputs
 from shared_data import needs_data
 from viz_data import fake_result, scene_of, small_solve
 
@@ -283,9 +287,14 @@ def _tracks(scene, path: str) -> dict[str, np.ndarray]:
 
 
 def _node_poses(scene, path: str) -> np.ndarray:
-    """(n, 4, 4) poses of an animated group node (in the root frame)."""
-    tr = _tracks(scene, path)
+    """(n, 4, 4) poses of a group node (in the root frame): its animation, or
+    its one transform when it does not move."""
     m = np.tile(np.eye(4), (scene.times.size, 1, 1))
+    if not any(c["path"] == path for c in scene.commands[-1]["animations"]):
+        (c,) = (c for c in scene.commands if c["type"] == "set_transform" and c["path"] == path)
+        m[:] = np.array(c["matrix"]).reshape(4, 4).T  # three.js: column-major
+        return m
+    tr = _tracks(scene, path)
     m[:, :3, :3] = _rotation(tr["quaternion"])
     m[:, :3, 3] = tr["position"]
     return m
@@ -331,8 +340,6 @@ def rajagopal(tmp_path_factory):
 
 
 def test_wrap_shapes_follow_opensim_conventions():
-    from mrsolve.models.osim import read_osim
-
     model = read_osim(Path(__file__).parent / "data" / "wrapping.osim")
     shapes = {w.name: (w, *wrap_shape(w)) for w in model.wrap_objects}
     w, geom, m = shapes["elbow_roll"]  # a cylinder: three.js y -> wrap frame z
@@ -349,6 +356,81 @@ def test_wrap_shapes_follow_opensim_conventions():
     np.testing.assert_allclose(m[:3, :3], w.frame.rotation * w.dimensions, atol=1e-15)
     w, geom, m = shapes["elbow_ball"]
     assert geom["type"] == "SphereGeometry" and geom["radius"] == w.radius
+
+
+@dataclasses.dataclass
+class _Result:
+    """What build_scene reads of a result."""
+
+    summary: dict
+    label: str
+    window: tuple[float, float]
+
+
+def test_scene_draws_every_wrap_type():
+    """wrapping.osim (no shared data): a sphere-, cylinder-, torus- and
+    ellipsoid-shaped surface for each of its 7 active objects, none for the
+    inactive one, each placed at its body's pose (the upper arm stays put:
+    one transform; the forearm moves: animated); paths over ellipsoids and
+    tori (whose algorithms may not be there) drawn through their points."""
+    model = read_osim(Path(__file__).parent / "data" / "wrapping.osim")
+    skel = Skeleton.from_model(model)
+    n = 12
+    q = np.zeros((n, len(model.coordinates)))
+    q[:, 1] = np.linspace(0.1, 2.0, n)
+    q = dependent_values(model, q)
+    times = np.linspace(0.0, 1.0, n)
+    fk = body_kinematics(skel, q, jacobians=False)
+    plain = tuple(
+        m.name
+        for m in model.muscles
+        if not any(
+            type(model.wrap_object(w.wrap_object)).__name__ in ("WrapEllipsoid", "WrapTorus")
+            for w in m.wraps
+        )
+    )
+    drawn = path_points(skel, q, muscles=plain, kinematics=fk)
+    points = [
+        [
+            drawn[t][plain.index(m.name)]
+            if m.name in plain
+            else np.array([fk.origins[t, model.body_names.index(p.body)] for p in m.path])
+            for m in model.muscles
+        ]
+        for t in range(n)
+    ]
+    nan = np.full((n, len(model.muscles)), np.nan)
+    table = Table(times, model.coordinate_names, q)
+    inputs = SceneInputs(
+        _Result({}, "test", (0.0, 1.0)),
+        Motion(model, skel, table, q),
+        Path("/nonexistent"),
+        times,
+        q,
+        fk.rotations,
+        fk.origins,
+        points,
+        nan,
+        nan,
+        (),
+    )
+    scene = build_scene(inputs)
+    objects = _objects(scene, WRAP_NODE)
+    active = [w for w in model.wrap_objects if w.active]
+    assert scene.stats["wrap_surfaces"] == len(active) == 7 == len(objects)
+    kinds = {o["geometries"][0]["type"] for o in objects.values()}
+    assert kinds == {"CylinderGeometry", "SphereGeometry", "TorusGeometry"}
+    assert not any("inactive_roll" in path for path in objects)
+    moving = {c["path"] for c in scene.commands[-1]["animations"]}
+    assert f"{WRAP_NODE}/lower" in moving and f"{WRAP_NODE}/upper" not in moving
+    for w in active:
+        b = model.body_names.index(w.body)
+        body = np.tile(np.eye(4), (n, 1, 1))
+        body[:, :3, :3], body[:, :3, 3] = fk.rotations[:, b], fk.origins[:, b]
+        shown = _node_poses(scene, f"{WRAP_NODE}/{w.body}") @ _object_matrix(
+            objects[f"{WRAP_NODE}/{w.body}/{w.name}"]
+        )
+        np.testing.assert_allclose(shown, body @ wrap_shape(w)[1], rtol=0, atol=FLOAT32_TOL)
 
 
 @needs_data
