@@ -467,6 +467,10 @@ def test_bad_files(folder, tmp_path):
         with pytest.raises(ModelFileError, match=re.escape(words)) as e:
             read_conversion(c.urdf, path)
         assert str(e.value).startswith(f"{path}: ")
+    missing = tmp_path / "none.urdf"
+    with pytest.raises(ModelFileError, match="file not found") as e:
+        read_conversion(missing, c.muscles)
+    assert str(e.value).startswith(f"{missing}: ")
 
 
 def test_urdf_of_another_model(folder, tmp_path):
