@@ -176,9 +176,7 @@ class _Reader:
                 f"{name!r}, but {self.urdf} is the URDF of {self.robot.name!r}: both files "
                 "must come from one conversion",
             )
-        with self.entry("joints"):
-            joint_entries = list(doc["joints"])
-            coordinate_entries = list(doc["coordinates"])
+        joint_entries, coordinate_entries = self._list("joints"), self._list("coordinates")
         self.bodies = {"ground"} | {self._child(j) for j in joint_entries}
         coordinates = tuple(self.coordinate(c, joint_entries) for c in coordinate_entries)
         self.coordinates = {c.name for c in coordinates}
