@@ -18,7 +18,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import warnings
@@ -64,11 +63,6 @@ ROUND_TRIP_TOL = 1e-12
 ORIGIN_TOL = 1e-14
 
 WRAPPING = Path(__file__).parent / "data" / "wrapping.osim"
-MISSING = {
-    name: importlib.util.find_spec(f"mrsolve.kinematics.{name}") is None
-    for name in ("wrap_ellipsoid", "wrap_torus")
-}
-_NEEDS = {"WrapEllipsoid": "wrap_ellipsoid", "WrapTorus": "wrap_torus"}
 MODELS = {
     "rajagopal2016": ("rajagopal2016/subject_scaled_walk.osim", "rajagopal2016/ik_walk.mot"),
     "gait10dof18musc": ("gait10dof18musc/subject01.osim", "gait10dof18musc/subject01_walk_IK.mot"),
@@ -211,32 +205,11 @@ def _poses(model, name: str, frames: int = 40) -> np.ndarray:
     return q[np.linspace(0, q.shape[0] - 1, frames).round().astype(int)]
 
 
-def _computable(model) -> tuple[str, ...]:
-    """Muscles whose wrap types have their algorithms here."""
-    return tuple(
-        m.name
-        for m in model.muscles
-        if not any(
-            MISSING.get(_NEEDS.get(type(model.wrap_object(w.wrap_object)).__name__, ""), False)
-            for w in m.wraps
-        )
-    )
-
-
 LOCAL = ("wrapping", "odd_joints")
 
 
 def _needs(name: str) -> list:
-    marks = [needs_data] if name not in LOCAL else []
-    if name == "arm26":
-        marks.append(
-            pytest.mark.skipif(
-                MISSING["wrap_ellipsoid"],
-                reason="arm26's muscles wrap over ellipsoids: kinematics/wrap_ellipsoid.py "
-                "(another branch) is not there yet",
-            )
-        )
-    return marks
+    return [needs_data] if name not in LOCAL else []
 
 
 # Body poses need no wrap algorithm: arm26 takes part.
@@ -346,7 +319,7 @@ def test_round_trip_body_poses(folder, name):
 def test_round_trip_path_geometry(folder, name):
     original, back, _ = _converted(name, folder)
     q = _poses(original, name)
-    muscles = _computable(original)
+    muscles = original.muscle_names
     g0 = path_geometry(Skeleton.from_model(original), q, muscles=muscles)
     g1 = path_geometry(Skeleton.from_model(back), q, muscles=muscles)
     wrapped = sum(bool(original.muscle(m).wraps) for m in muscles)
