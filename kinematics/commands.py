@@ -1,4 +1,5 @@
-"""The kinematics layer's commands: ``mrsolve geometry``, ``id`` and ``fk``."""
+"""The kinematics layer's commands: ``mrsolve geometry``, ``id``, ``fk`` and
+``ik``."""
 
 from __future__ import annotations
 
@@ -73,6 +74,46 @@ def _fk(a: argparse.Namespace) -> int:
     return _write(a, {"body_origins.sto": origins, "body_rotations.sto": rotations}, started)
 
 
+class _Progress:
+    """Prints the frames done, at most once a second."""
+
+    def __init__(self, what: str) -> None:
+        self.what, self.last = what, 0.0
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if now - self.last >= 1.0 or done == total:
+            self.last = now
+            print(f"{self.what}: {done} of {total} frames", flush=True)
+
+
+def _ik(a: argparse.Namespace) -> int:
+    from mrsolve.models.commandline import UsageError
+
+    from .ik_output import write_ik_results
+    from .ik_setup import read_ik_setup
+    from .inverse_kinematics import inverse_kinematics
+
+    started = time.perf_counter()
+    out = output_folder(a.out)
+    setup = read_ik_setup(a.setup) if a.setup else None
+    model = a.model or (setup.model_file if setup else None)
+    markers = a.markers or (setup.marker_file if setup else None)
+    if model is None or markers is None:
+        raise UsageError("give --model and --markers (or a --setup that names them)")
+    progress = None if a.quiet else _Progress("inverse kinematics")
+    result = inverse_kinematics(model, markers, setup, a.t0, a.t1, progress)
+    name = setup.output_motion_file.name if setup and setup.output_motion_file else "ik.mot"
+    locations = bool(setup and setup.report_marker_locations)
+    written = write_ik_results(out, result, name, marker_locations=locations)
+    print(
+        f"{result.times.size} frames: marker RMS error {1e3 * result.rms_error.mean():.2f} mm on "
+        f"average, largest marker error {1e3 * result.max_error.max():.2f} mm"
+    )
+    report_written(written, started)
+    return 0
+
+
 def _common(p: argparse.ArgumentParser, loads: bool = False) -> None:
     p.add_argument("--model", required=True, help="OpenSim model (.osim)")
     p.add_argument("--ik", required=True, help="inverse kinematics motion (.mot/.sto)")
@@ -110,3 +151,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(p)
     add_flags(p)
     p.set_defaults(run=_fk)
+
+    p = sub.add_parser(
+        "ik",
+        help="marker inverse kinematics (as OpenSim's IK tool): .trc in, .mot out",
+        description="Solve, frame by frame, the weighted least squares OpenSim's "
+        "InverseKinematicsTool solves (marker weights and coordinate tasks of the setup; "
+        "locked, clamped and coupled coordinates). Writes the motion in OpenSim's .mot "
+        "layout and the marker errors per frame.",
+    )
+    p.add_argument("--model", help="OpenSim model (.osim; default: the setup's)")
+    p.add_argument("--markers", help="marker trajectories (.trc; default: the setup's)")
+    p.add_argument("--setup", help="OpenSim IK setup (.xml): tasks, weights, time range")
+    p.add_argument("--t0", type=float, help="start time [s] (default: the setup's, else first)")
+    p.add_argument("--t1", type=float, help="end time [s] (default: the setup's, else last)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="do not show the frames done")
+    add_flags(p, unsupported=False)
+    p.set_defaults(run=_ik)

@@ -217,7 +217,7 @@ def read_table(path: str | os.PathLike[str]) -> Table:
     Raises:
         DataFileError: The file is missing or unreadable, has no
             ``endheader`` line or no labels, a cell is not a number or is
-            NaN, a row has the wrong number of cells, time does not strictly
+            NaN or infinite, a row has the wrong number of cells, time does not strictly
             increase, or ``nRows`` / ``nColumns`` disagree with the content.
     """
     p = Path(path)
@@ -284,11 +284,12 @@ def read_table(path: str | os.PathLike[str]) -> Table:
                 f"line {line_no}, column '{labels[bad]}': {tokens[bad]!r} is not a number",
             ) from None
         for k, v in enumerate(values):
-            if math.isnan(v):
+            if not math.isfinite(v):
+                what = "NaN" if math.isnan(v) else f"{tokens[k]!r} (not finite)"
                 raise DataFileError(
                     str(p),
-                    f"line {line_no}, column '{labels[k]}': NaN; every cell must hold a "
-                    "number (fill or cut gaps before using the file)",
+                    f"line {line_no}, column '{labels[k]}': {what}; every cell must hold a "
+                    "finite number (fill or cut gaps before using the file)",
                 )
         if rows and not values[0] > rows[-1][0]:
             raise DataFileError(

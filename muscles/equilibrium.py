@@ -141,18 +141,16 @@ def _no_damping(p: MuscleParameters, what: str) -> None:
         )
 
 
-#: The force-velocity multiplier is limited to this range before inverting
-#: it in the explicit formulations: the physical range is (0, ~1.8), and far
-#: outside it (a weakly active, much stretched fiber at a starting point
-#: gives 1e3 and more) the inverse's sinh overflows to inf [-].
-FORCE_VELOCITY_RANGE = (-10.0, 10.0)
-
-
 def _fiber_velocity_from_force(c: CurveSet, a: Value, lM: Value, FT: Value, cos: Value) -> Value:
     """vM~ [-] at which the fiber balances tendon force FT~ [-] (eqs. S19,
-    S14, S13); requires a f_act(lM~) > 0."""
+    S14, S13); requires a f_act(lM~) > 0. The force-velocity multiplier is
+    limited to its values at vM~ = -1 and 1 (the curve's domain) before it
+    is inverted: a weakly active, much stretched fiber (a starting point, or
+    rect_fem_r in gait2392's early swing) asks for multipliers of 1e3 and
+    more, whose inverse overflows, or for fiber speeds of 1e14 v_max."""
     fv = (FT / cos - passive_force_length(lM, c)) / (a * active_force_length(lM, c))
-    return force_velocity_inverse(clip(fv, *FORCE_VELOCITY_RANGE), c)
+    fv = clip(fv, float(force_velocity(-1.0, c)), float(force_velocity(1.0, c)))
+    return force_velocity_inverse(fv, c)
 
 
 def _fiber_velocity_from_tendon(p: MuscleParameters, vMT: Value, vT: Value, cos: Value) -> Value:
