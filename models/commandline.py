@@ -21,12 +21,27 @@ from pathlib import Path
 from .exceptions import DataFileError
 
 __all__ = [
+    "DefaultsFormatter",
     "UsageError",
     "add_flags",
     "output_folder",
     "output_file",
     "report_written",
 ]
+
+
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Help that shows every option's default (those that have one)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (
+            action.option_strings
+            and action.default not in (None, False, argparse.SUPPRESS)
+            and "%(default)" not in text
+        ):
+            text += " (default: %(default)s)"
+        return text
 
 
 class UsageError(Exception):

@@ -141,16 +141,23 @@ def _no_damping(p: MuscleParameters, what: str) -> None:
         )
 
 
+#: The force-velocity multiplier is limited to this range before it is
+#: inverted in the explicit formulations: a weakly active, much stretched
+#: fiber (at a starting point) asks for multipliers of 1e3 and more, whose
+#: inverse's sinh overflows, and so do the squares of its derivatives in
+#: the Hessian. With |fv| <= 90 the sinh's argument stays below 300 (values
+#: up to 1e130, their squares finite). Tighter limits move the optimum
+#: (limited to the curve's range (0, 1.8), the simple model's formulation 1
+#: optimum goes from 0.32256 to 0.32240; to [-10, 10], to 0.32245): the
+#: optimum has weakly active fibers with large multipliers [-].
+FORCE_VELOCITY_RANGE = (-90.0, 90.0)
+
+
 def _fiber_velocity_from_force(c: CurveSet, a: Value, lM: Value, FT: Value, cos: Value) -> Value:
     """vM~ [-] at which the fiber balances tendon force FT~ [-] (eqs. S19,
-    S14, S13); requires a f_act(lM~) > 0. The force-velocity multiplier is
-    limited to its values at vM~ = -1 and 1 (the curve's domain) before it
-    is inverted: a weakly active, much stretched fiber (a starting point, or
-    rect_fem_r in gait2392's early swing) asks for multipliers of 1e3 and
-    more, whose inverse overflows, or for fiber speeds of 1e14 v_max."""
+    S14, S13); requires a f_act(lM~) > 0."""
     fv = (FT / cos - passive_force_length(lM, c)) / (a * active_force_length(lM, c))
-    fv = clip(fv, float(force_velocity(-1.0, c)), float(force_velocity(1.0, c)))
-    return force_velocity_inverse(fv, c)
+    return force_velocity_inverse(clip(fv, *FORCE_VELOCITY_RANGE), c)
 
 
 def _fiber_velocity_from_tendon(p: MuscleParameters, vMT: Value, vT: Value, cos: Value) -> Value:

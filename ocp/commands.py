@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from mrsolve.models.commandline import UsageError, add_flags, output_folder
+from mrsolve.models.commandline import DefaultsFormatter, UsageError, add_flags, output_folder
 
 __all__ = ["register"]
 
@@ -19,16 +19,37 @@ FORMULATION_HELP = (
 )
 
 
+def _bounds(a: argparse.Namespace):
+    """The Bounds of --min-activation and the --bound options."""
+    from dataclasses import fields
+
+    from mrsolve.models.exceptions import OptionError
+
+    from .problem import Bounds
+
+    known = {f.name for f in fields(Bounds)}
+    changes = {"activation": (a.min_activation, 1.0)}
+    for text in a.bound:
+        name, _, pair = text.partition("=")
+        if name not in known:
+            raise OptionError("bound", text, f"NAME=MIN,MAX with NAME one of {', '.join(known)}")
+        try:
+            lo, hi = (float(v) for v in pair.split(","))
+        except ValueError:
+            raise OptionError("bound", text, "NAME=MIN,MAX with two numbers") from None
+        changes[name] = (lo, hi)
+    return Bounds(**changes)
+
+
 def _spec(a: argparse.Namespace):
     """The problem spec of the solve/static/run arguments."""
-    from .problem import Bounds
 
     common = {
         "muscles": tuple(m.strip() for m in (a.muscles or "").split(",") if m.strip()) or None,
         "cutoff_hz": a.cutoff,
         "curves": a.curves,
         "pad_frames": a.pad,
-        "bounds": Bounds(activation=(a.min_activation, 1.0)),
+        "bounds": _bounds(a),
         "weight": a.weight,
         "max_reserve": a.max_reserve,
         "tau_a": a.tau_a,
@@ -55,9 +76,32 @@ def _spec(a: argparse.Namespace):
     )
 
 
-def _describe(problem) -> None:
+#: With --quiet, IPOPT's progress at most once in this many seconds [s].
+QUIET_PROGRESS_SECONDS = 5.0
+
+
+class _QuietProgress:
+    """IPOPT's progress in one line at most every QUIET_PROGRESS_SECONDS."""
+
+    def __init__(self) -> None:
+        self.started = self.last = time.perf_counter()
+
+    def __call__(self, iteration: int, objective: float, violation: float) -> None:
+        now = time.perf_counter()
+        if now - self.last >= QUIET_PROGRESS_SECONDS:
+            self.last = now
+            print(
+                f"IPOPT iteration {iteration} after {now - self.started:.0f} s: objective "
+                f"{objective:.6g}, largest constraint violation {violation:.2g}",
+                flush=True,
+            )
+
+
+def _describe(problem, quiet: bool = False) -> None:
     from mrsolve.kinematics.path_switches import switch_report
 
+    if quiet:
+        return
     print(
         f"problem: {problem.n_muscles} muscles, {problem.n_coordinates} coordinates "
         f"({', '.join(problem.coordinates)}), {problem.t0} s to {problem.t1} s "
@@ -90,15 +134,19 @@ def _solve(a: argparse.Namespace) -> int:
     spec = _spec(a)
     tr = make(a.transcription, a.intervals, a.degree)
     options = _solver_options(
-        a, verbose=not a.quiet, decompose=not a.whole, infeasible=a.infeasible
+        a,
+        verbose=not a.quiet,
+        decompose=not a.whole,
+        infeasible=a.infeasible,
+        progress=_QuietProgress() if a.quiet else None,
     )
     problem = build_problem(spec)
-    _describe(problem)
+    _describe(problem, a.quiet)
     sol = solve(
         problem, formulation=a.formulation, transcription=tr, guess=a.guess, options=options
     )
     written = write_solution(out, sol)
-    for p in written:
+    for p in written if not a.quiet else ():
         print(f"wrote {p}")
     if not sol.converged:
         print(f"{sol.status}: the largest violations and active bounds of the last iterate:")
@@ -110,9 +158,9 @@ def _solve(a: argparse.Namespace) -> int:
         f"formulation {a.formulation}, {a.transcription} {a.intervals} intervals, guess {a.guess}: "
         f"{sol.status} in {sol.iterations} iterations{blocks}, objective {sol.objective:.6g}, "
         f"max |reserve| {abs(sol.reserves).max():.3g} N m, build {sol.build_seconds:.2f} s, "
-        f"solve {sol.solve_seconds:.2f} s (total {time.perf_counter() - started:.2f} s)"
+        f"solve {sol.solve_seconds:.2f} s (total {time.perf_counter() - started:.2f} s); "
+        f"results in {out}"
     )
-    print(f"results in {out.resolve()}")
     a.result_folder = out
     return 0 if sol.converged else 1
 
@@ -126,15 +174,16 @@ def _static(a: argparse.Namespace) -> int:
     name = (getattr(a, "example", None) or "static") + "_static"
     out = check_output_folder(output_folder(a.out, Path("out") / name))
     problem = build_problem(_spec(a))
-    _describe(problem)
+    _describe(problem, a.quiet)
     times = problem.data.times
     keep = (times >= problem.t0 - 1e-9) & (times <= problem.t1 + 1e-9)
     so = static_optimization(problem, times[keep], verbose=not a.quiet)
-    for p in write_static(out, so, problem):
+    written = write_static(out, so, problem)
+    for p in written if not a.quiet else ():
         print(f"wrote {p}")
     print(
         f"static optimization: {so.status}, {so.times.size} frames in {so.solve_seconds:.2f} s "
-        f"(total {time.perf_counter() - started:.2f} s); results in {out.resolve()}"
+        f"(total {time.perf_counter() - started:.2f} s); results in {out}"
     )
     a.result_folder = out
     return 0 if so.converged else 1
@@ -254,26 +303,38 @@ def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
         )
     p.add_argument("--muscles", help="comma-separated muscles (default: all that span them)")
     p.add_argument(
-        "--cutoff", type=float, default=6.0, help="low-pass cutoff [Hz] (default 6; -1: none)"
+        "--cutoff", type=float, default=6.0, help="low-pass cutoff [Hz] (negative: no filter)"
     )
     p.add_argument(
         "--pad",
         type=int,
         default=5,
-        help="motion frames the solved window adds at each end (default 5, as the paper)",
-    )
-    p.add_argument("--curves", default="paper", choices=("paper", "opensim"))
-    p.add_argument(
-        "--min-activation", type=float, default=0.01, help="lower activation bound (default 0.01)"
+        help="motion frames the solved window adds at each end, where the motion has them "
+        "(the paper's 5)",
     )
     p.add_argument(
-        "--weight", type=float, default=1000.0, help="weight of squared reserves (default 1000)"
+        "--curves",
+        default="paper",
+        choices=("paper", "opensim"),
+        help="muscle curves: the paper's, or OpenSim's DeGrooteFregly2016Muscle",
+    )
+    p.add_argument("--min-activation", type=float, default=0.01, help="lower activation bound")
+    p.add_argument("--weight", type=float, default=1000.0, help="weight of squared reserves")
+    p.add_argument("--max-reserve", type=float, default=150.0, help="reserve torque T_max [N m]")
+    p.add_argument(
+        "--tau-a", type=float, help="activation time constant [s] (default: the paper's 0.015)"
     )
     p.add_argument(
-        "--max-reserve", type=float, default=150.0, help="reserve torque T_max [N m] (default 150)"
+        "--tau-d", type=float, help="deactivation time constant [s] (default: the paper's 0.060)"
     )
-    p.add_argument("--tau-a", type=float, help="activation time constant [s] (default 0.015)")
-    p.add_argument("--tau-d", type=float, help="deactivation time constant [s] (default 0.060)")
+    p.add_argument(
+        "--bound",
+        action="append",
+        default=[],
+        metavar="NAME=MIN,MAX",
+        help="a variable bound of the paper to change (repeatable): excitation, activation, "
+        "reserve, tendon_force, fiber_length, u_f, u_v; e.g. --bound tendon_force=0,3",
+    )
     p.add_argument(
         "--rigid-tendons",
         default="model",
@@ -281,13 +342,16 @@ def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
         help="which muscles have a rigid tendon: those whose model says "
         "ignore_tendon_compliance (default), all, none",
     )
-    p.add_argument("--out", help="output folder (default out/EXAMPLE or out/solve)")
-    p.add_argument("--quiet", action="store_true", help="do not show IPOPT's progress")
-    p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver (default mumps)")
-    p.add_argument("--tolerance", type=float, default=1e-6, help="IPOPT tolerance (default 1e-6)")
+    p.add_argument("--out", help="output folder (default: out/EXAMPLE, out/solve or out/static)")
     p.add_argument(
-        "--max-iterations", type=int, default=2000, help="IPOPT iterations (default 2000)"
+        "--quiet",
+        action="store_true",
+        help="print only the result line (and, for a long solve, a progress line at most "
+        f"every {QUIET_PROGRESS_SECONDS:g} s)",
     )
+    p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
+    p.add_argument("--tolerance", type=float, default=1e-6, help="IPOPT tolerance")
+    p.add_argument("--max-iterations", type=int, default=2000, help="IPOPT iterations")
 
 
 def _solver_args(p: argparse.ArgumentParser) -> None:
@@ -301,9 +365,14 @@ def _solver_args(p: argparse.ArgumentParser) -> None:
         help="initial guess: arbitrary (constants; the default), hot (from static "
         "optimization), paper (the paper's arbitrary guess as printed)",
     )
-    p.add_argument("--transcription", default="lgr", choices=("lgr", "trapezoidal"))
-    p.add_argument("--intervals", type=int, default=100, help="mesh intervals (default 100)")
-    p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
+    p.add_argument(
+        "--transcription",
+        default="lgr",
+        choices=("lgr", "trapezoidal"),
+        help="Radau collocation (lgr) or the trapezoidal rule",
+    )
+    p.add_argument("--intervals", type=int, default=100, help="mesh intervals")
+    p.add_argument("--degree", type=int, default=3, help="collocation degree")
     p.add_argument(
         "--infeasible",
         default="relax",
@@ -321,18 +390,25 @@ def _solver_args(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("solve", help="solve the muscle redundancy problem")
+    defaults = DefaultsFormatter
+    p = sub.add_parser(
+        "solve", help="solve the muscle redundancy problem", formatter_class=defaults
+    )
     _problem_args(p, example=False)
     _solver_args(p)
     add_flags(p)
     p.set_defaults(run=_solve, example=None)
 
-    p = sub.add_parser("static", help="static optimization (rigid tendon)")
+    p = sub.add_parser(
+        "static", help="static optimization (rigid tendon)", formatter_class=defaults
+    )
     _problem_args(p, example=False)
     add_flags(p)
     p.set_defaults(run=_static, example=None)
 
-    p = sub.add_parser("run", help="solve an example end to end from the shared data")
+    p = sub.add_parser(
+        "run", help="solve an example end to end from the shared data", formatter_class=defaults
+    )
     _problem_args(p, example=True)
     _solver_args(p)
     add_flags(p)
@@ -350,11 +426,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--checks", default="costate,limit,mesh", help="comma-separated checks (default: all)"
     )
-    p.add_argument("--formulations", help="with --example: comma-separated (default 3,4)")
-    p.add_argument("--intervals", type=int, help="with --example: mesh intervals (default 100)")
-    p.add_argument(
-        "--min-activation", type=float, help="with --example: lower activation bound (default 0)"
-    )
+    p.add_argument("--formulations", help="with --example: comma-separated")
+    p.add_argument("--intervals", type=int, help="with --example: mesh intervals")
+    p.add_argument("--min-activation", type=float, help="with --example: lower activation bound")
     p.add_argument("--transcription", choices=("lgr", "trapezoidal"), help="with --example")
     p.add_argument("--guess", choices=("arbitrary", "hot", "paper"), help="with --example")
     p.add_argument(

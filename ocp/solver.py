@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -109,6 +110,9 @@ class SolverOptions:
             (:mod:`mrsolve.ocp.feasibility`): ``relax`` (widen only those,
             with a warning), ``drop`` (leave those muscles out, with a
             warning) or ``error`` (stop before solving).
+        progress: Called after every IPOPT iteration with (iteration,
+            objective [s], largest constraint violation), e.g. to show
+            progress when IPOPT's own output is off (None: not called).
         extra: More IPOPT options by name.
     """
 
@@ -125,6 +129,7 @@ class SolverOptions:
     mumps_scaling: str = "auto"
     warm_start: bool = False
     infeasible: str = "relax"
+    progress: Callable[[int, float, float], None] | None = None
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -227,6 +232,8 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
         # overflows; CasADi's warning for each of them is noise to the user.
         "show_eval_warnings": False,
     }
+    if options.progress is not None:
+        opts["iteration_callback"] = _IterationCallback(t, options.progress)
     if options.derivatives == "casadi":
         return opts
     d = point_derivatives(t.graph.function)
@@ -252,6 +259,46 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
     return opts
 
 
+class _IterationCallback(ca.Callback):
+    """Calls ``progress(iteration, objective, largest violation)`` after
+    each IPOPT iteration (the constraints are equalities, g = 0)."""
+
+    def __init__(self, t: Transcribed, progress: Callable[[int, float, float], None]):
+        ca.Callback.__init__(self)
+        self.nx, self.ng = t.layout.n_w, t.layout.n_g
+        self.progress, self.count = progress, 0
+        self.construct("mrsolve_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.count += 1
+        g = np.asarray(arg[ca.nlpsol_out().index("g")])
+        f = float(arg[ca.nlpsol_out().index("f")])
+        self.progress(self.count, f, float(np.abs(g).max()) if g.size else 0.0)
+        return [0]
+
+
 class Solver:
     """IPOPT built once for the NLP `t` with `options` (MUMPS scaling chosen
     for the start `w0`, when given), run from any start with any bounds."""
@@ -266,7 +313,10 @@ class Solver:
         started = time.perf_counter()
         self.transcribed = t
         self.options = options or SolverOptions()
-        self._nlpsol = ca.nlpsol(name, "ipopt", t.nlp, nlpsol_options(t, self.options, w0))
+        opts = nlpsol_options(t, self.options, w0)
+        # CasADi holds the iteration callback by a weak reference only.
+        self._callback = opts.get("iteration_callback")
+        self._nlpsol = ca.nlpsol(name, "ipopt", t.nlp, opts)
         self.build_seconds = time.perf_counter() - started
 
     def run(

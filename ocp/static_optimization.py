@@ -120,7 +120,7 @@ def static_optimization(
     f = ca.sumsqr(a) + problem.weight * ca.sumsqr(e)
     w = ca.vertcat(ca.vec(a), ca.vec(e))
     opts = {
-        "ipopt": {"print_level": 5 if verbose else 0, "tol": 1e-10, "max_iter": 200},
+        "ipopt": {"print_level": 5 if verbose else 0, "sb": "yes", "tol": 1e-10, "max_iter": 200},
         "print_time": False,
     }
     solver = ca.nlpsol("static", "ipopt", {"x": w, "f": f, "g": ca.vertcat(*g)}, opts)

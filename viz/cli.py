@@ -31,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mrsolve",
         description="Muscle redundancy solver for OpenSim models, without OpenSim.",
     )
+    parser.add_argument("--version", action="version", version=f"mrsolve {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for layer in LAYERS:
         layer.register(sub)
@@ -60,6 +61,15 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             return 130
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("mrsolve")
+    except PackageNotFoundError:
+        return "(not installed)"
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
