@@ -5,12 +5,18 @@ with one entry per muscle, plus the :class:`CurveSet` of the characteristics.
 Every function of :mod:`mrsolve.muscles.equilibrium` takes it as its first
 argument; the arrays broadcast against the last axis of NumPy inputs and
 against the rows of CasADi column vectors.
+
+Estimated parameters are CasADi expressions of decision variables
+(:meth:`MuscleParameters.scaled` with symbolic factors): the arrays then
+hold CasADi column vectors, and the muscle functions build the expressions
+of the optimal control problem from them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -19,6 +25,7 @@ import numpy as np
 from mrsolve.models.exceptions import OptionError
 
 from .activation import SMOOTHING, TAU_A, TAU_D
+from .backend import exp, is_casadi
 from .curves import PAPER, CurveSet, curve_set
 
 if TYPE_CHECKING:
@@ -27,6 +34,11 @@ if TYPE_CHECKING:
 __all__ = ["MuscleParameters"]
 
 _ARRAYS = ("F_M0", "l_M0", "l_Ts", "alpha0", "v_Mmax", "tau_a", "tau_d", "b", "fiber_damping")
+#: The constants of the tendon curve that :meth:`MuscleParameters.scaled`
+#: makes per muscle (tendon stiffness and the offset that keeps f_t(1)).
+_PER_MUSCLE_CURVE_FIELDS = ("kT", "c3")
+#: The parameters :meth:`MuscleParameters.scaled` scales.
+SCALED = ("l_M0", "l_Ts", "kT")
 _CURVE_FIELDS = frozenset(f.name for f in dataclasses.fields(CurveSet)) - {"name"}
 
 
@@ -79,7 +91,12 @@ class MuscleParameters:
         object.__setattr__(self, "curves", curve_set(self.curves))
         n = len(names)
         for key in _ARRAYS:
-            value = np.array(getattr(self, key), dtype=float)
+            value = getattr(self, key)
+            if is_casadi(value):
+                if value.shape != (n, 1):
+                    raise ValueError(f"{key} has shape {value.shape}, expected ({n}, 1)")
+                continue
+            value = np.array(value, dtype=float)
             try:
                 value = np.broadcast_to(value, (n,)).copy()
             except ValueError:
@@ -98,6 +115,8 @@ class MuscleParameters:
         self._check("fiber_damping", lambda v: v >= 0, ">= 0")
 
     def _check(self, key: str, ok: Callable[[np.ndarray], np.ndarray], requirement: str) -> None:
+        if is_casadi(getattr(self, key)):
+            return  # an expression of decision variables, bounded by the NLP
         bad = ~ok(getattr(self, key))
         if bad.any():
             i = int(np.argmax(bad))
@@ -205,7 +224,40 @@ class MuscleParameters:
         """The parameters of some muscles, by name or index, in that order."""
         index = [self.index(m) if isinstance(m, str) else int(m) for m in muscles]
         arrays = {key: getattr(self, key)[index] for key in (*_ARRAYS, "rigid_tendon")}
+        per_muscle = {
+            key: getattr(self.curves, key)[index]
+            for key in _PER_MUSCLE_CURVE_FIELDS
+            if is_casadi(getattr(self.curves, key)) or np.ndim(getattr(self.curves, key))
+        }
+        if per_muscle:
+            arrays["curves"] = self.curves.with_(**per_muscle)
         return dataclasses.replace(self, names=tuple(self.names[i] for i in index), **arrays)
+
+    def scaled(self, l_M0=None, l_Ts=None, kT=None) -> MuscleParameters:
+        """The parameters with the optimal fiber lengths, tendon slack
+        lengths and tendon stiffnesses multiplied by per-muscle factors [-]
+        ((n,) NumPy arrays, or (n, 1) CasADi columns for estimated ones;
+        None: 1).
+
+        v_Mmax scales with l_M0 (it is a number of optimal fiber lengths per
+        second). A tendon stiffness k_T' = f k_T keeps the normalized tendon
+        force at lT~ = 1: the curve's offset becomes c3' = c3 + c1 (e^{k_T'
+        (1 - c2)} - e^{k_T (1 - c2)}) (as the MuscleRedundancySolver's
+        shift; 0 with c2 = 1, OpenSim's curve). Per-muscle kT and c3 live in
+        the curve set."""
+        changes = {}
+        if l_M0 is not None:
+            changes["l_M0"] = self.l_M0 * _column(l_M0, self.l_M0)
+            changes["v_Mmax"] = self.v_Mmax * _column(l_M0, self.v_Mmax)
+        if l_Ts is not None:
+            changes["l_Ts"] = self.l_Ts * _column(l_Ts, self.l_Ts)
+        if kT is not None:
+            c = self.curves
+            k0 = c.kT if is_casadi(c.kT) else c.kT * np.ones(self.n_muscles)
+            k = _column(kT, k0) * k0
+            c3 = c.c3 + c.c1 * (exp(k * (1.0 - c.c2)) - exp(k0 * (1.0 - c.c2)))
+            changes["curves"] = c.with_(kT=k, c3=c3)
+        return dataclasses.replace(self, **changes) if changes else self
 
     def index(self, name: str) -> int:
         """Position of muscle `name`."""
@@ -247,3 +299,14 @@ class MuscleParameters:
     def pennation_angle_at_optimal(self) -> np.ndarray:
         """alpha0 [rad]."""
         return self.alpha0
+
+
+def _column(factor, like):
+    """`factor` shaped to multiply `like`: a CasADi column as it is; NumPy
+    values as a (n,) array, or as a CasADi column when `like` is one."""
+    if is_casadi(factor):
+        return factor
+    factor = np.asarray(factor, dtype=float)
+    if is_casadi(like):
+        return sys.modules["casadi"].DM(factor)
+    return factor

@@ -70,9 +70,4 @@ def blocks(problem: MuscleRedundancyProblem) -> tuple[Block, ...]:
 def subproblem(problem: MuscleRedundancyProblem, block: Block) -> MuscleRedundancyProblem:
     """The problem of one block: its muscles balancing its coordinates, with
     the whole problem's data, window, weights and bounds."""
-    mi, ci = block.muscles, block.coordinates
-    return problem.with_(
-        muscles=problem.muscles.subset(mi),
-        coordinates=tuple(problem.coordinates[int(j)] for j in ci),
-        data=problem.data.subset(mi, ci),
-    )
+    return problem.subset(block.muscles, block.coordinates)

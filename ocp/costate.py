@@ -152,14 +152,16 @@ def initial_costate(solution, *, sign: float = 1.0) -> np.ndarray:
     x, u = t.split(solution.w)
     xs, us = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
     ps = ca.MX.sym("p", fn.size1_in(2))
-    xdot, path, cost = fn(xs, us, ps)
+    th = ca.MX.sym("theta", fn.size1_in(3))
+    xdot, path, cost = fn(xs, us, ps, th)
     jac = ca.Function(
         "point_jacobians",
-        [xs, us, ps],
+        [xs, us, ps, th],
         [ca.jacobian(xdot, xs), ca.jacobian(path, xs), ca.gradient(cost, xs)],
     )
     p0 = t.graph.data[:, 0]
-    fx, cx, lx = (np.asarray(v) for v in jac(x[:, 0], u[:, 0], p0))
+    theta = t.layout.parameters(solution.w)
+    fx, cx, lx = (np.asarray(v) for v in jac(x[:, 0], u[:, 0], p0, theta))
     lam0, mu0 = lam[0], path_multipliers(solution)[:, 0]
     value = 0.5 * h * lx.ravel() - lam0 - 0.5 * h * fx.T @ lam0 + cx.T @ mu0
     return sign * value

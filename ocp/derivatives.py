@@ -1,8 +1,9 @@
 """Exact derivatives of the collocation NLP, assembled from per-point ones.
 
 The NLP of :func:`mrsolve.ocp.nlp.transcribe` has a simple structure:
-with w = [vec(X); vec(U)] and, at control point c, z_c = [x_c; u_c] (the
-states of that point and its controls), the point function gives
+with w = [vec(X); vec(U); theta] and, at control point c, z_c = [x_c; u_c;
+theta] (the states of that point, its controls and the static parameters,
+shared by all points), the point function gives
 q_c = [xdot_c; path_c] and cost_c, and
 
     g = [L_def; vec(PATH); L_init],   L = A_X vec(X) + A_D vec(XDOT),
@@ -18,7 +19,7 @@ their derivatives), and v the quadrature weights. Hence
   the per-point Hessians of ``lam_f v_c cost_c + mu_c' xdot_c + nu_c' path_c``
   with mu = A_D' lam_L and nu = lam_path, scattered into z_c's rows and
   columns (different control points own different state columns, so the
-  blocks do not overlap);
+  blocks overlap in theta's rows and columns only, where they add up);
 - the gradient of f scatters v_c dcost_c/dz_c.
 
 The per-point Jacobian and Hessian are small SX functions (symbolic
@@ -42,6 +43,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,12 +56,14 @@ __all__ = ["PointDerivatives", "point_derivatives", "compiled", "assemble"]
 
 @dataclass(frozen=True, eq=False)
 class PointDerivatives:
-    """Per-point functions of (x, u, p).
+    """Per-point functions of (x, u, p, theta), z = [x; u; theta].
 
     Attributes:
-        fn: (x, u, p) -> (xdot, path, cost), the formulation's function.
-        jac: (x, u, p) -> (q = [xdot; path], nonzeros of dq/dz, cost, dcost/dz).
-        hess: (x, u, p, sigma, lam) -> nonzeros of triu d2(sigma cost + lam' q)/dz2.
+        fn: (x, u, p, theta) -> (xdot, path, cost), the formulation's function.
+        jac: (x, u, p, theta) -> (q = [xdot; path], nonzeros of dq/dz, cost,
+            dcost/dz).
+        hess: (x, u, p, theta, sigma, lam) -> nonzeros of triu d2(sigma cost
+            + lam' q)/dz2.
         jac_sparsity, hess_sparsity: Patterns of dq/dz and of the triu Hessian.
         library: Path of the compiled library, or None.
     """
@@ -77,8 +81,9 @@ def point_derivatives(fn: ca.Function) -> PointDerivatives:
     x = ca.SX.sym("x", fn.size1_in(0))
     u = ca.SX.sym("u", fn.size1_in(1))
     p = ca.SX.sym("p", fn.size1_in(2))
-    xdot, path, cost = fn(x, u, p)
-    z = ca.vertcat(x, u)
+    theta = ca.SX.sym("theta", fn.size1_in(3))
+    xdot, path, cost = fn(x, u, p, theta)
+    z = ca.vertcat(x, u, theta)
     q = ca.vertcat(xdot, path)
     jq = ca.jacobian(q, z)
     gc = ca.gradient(cost, z)
@@ -87,13 +92,17 @@ def point_derivatives(fn: ca.Function) -> PointDerivatives:
     hl = ca.triu(ca.hessian(sigma * cost + ca.dot(lam, q), z)[0])
     jac = ca.Function(
         "point_jac",
-        [x, u, p],
+        [x, u, p, theta],
         [q, jq.nz[:], cost, gc],
-        ["x", "u", "p"],
+        ["x", "u", "p", "theta"],
         ["q", "jac", "cost", "grad"],
     )
     hess = ca.Function(
-        "point_hess", [x, u, p, sigma, lam], [hl.nz[:]], ["x", "u", "p", "sigma", "lam"], ["hess"]
+        "point_hess",
+        [x, u, p, theta, sigma, lam],
+        [hl.nz[:]],
+        ["x", "u", "p", "theta", "sigma", "lam"],
+        ["hess"],
     )
     return PointDerivatives(fn, jac, hess, jq.sparsity(), hl.sparsity())
 
@@ -161,108 +170,167 @@ def _unique_pattern(rows: np.ndarray, cols: np.ndarray, nrow: int):
 
 
 def assemble(
-    d: PointDerivatives,
-    transcription,
-    layout,
-    graph,
+    d: PointDerivatives | Sequence[PointDerivatives],
+    segments,
     parallelization: str = "serial",
     threads: int = 1,
 ) -> dict[str, ca.Function]:
-    """IPOPT's ``grad_f``, ``jac_g`` and ``hess_lag`` for the NLP of
-    `transcription` laid out as `layout` (:class:`~mrsolve.ocp.layout.Layout`)
-    over the states and controls of `graph` (:class:`~mrsolve.ocp.nlp.PointGraph`)."""
-    if layout.n_theta:
-        raise NotImplementedError("assembled derivatives of static parameters")
-    xs, us, data, h = graph.states, graph.controls, graph.data, graph.step
-    nx, ns = layout.nx, layout.state_points
-    nu, nc = layout.nu, layout.control_points
-    nz = nx + nu
-    csi = np.asarray(transcription.control_state_index())
-    # Global index of each point's z = [x; u] in w = [vec(X); vec(U)].
-    sel = np.empty((nc, nz), dtype=np.int64)
-    sel[:, :nx] = layout.states_slice.start + csi[:, None] * nx + np.arange(nx)[None, :]
-    sel[:, nx:] = layout.controls_slice.start + np.arange(nc)[:, None] * nu + np.arange(nu)
-    nw = layout.n_w
-    a_x, a_d, ndef = _linear_maps(transcription, nx, ns, nc, h, layout.held)
-    assert ndef == layout.n_defects, "the transcription's defects disagree with the layout"
-    npath = layout.n_path
-    ng = layout.n_g
+    """IPOPT's ``grad_f``, ``jac_g`` and ``hess_lag`` for an NLP made of the
+    transcribed trials `segments` (:class:`~mrsolve.ocp.nlp.Transcribed`;
+    one, or several sharing the static parameters theta) with `d` the
+    per-point derivatives of each (one for all, or one per segment).
 
-    def g_row(r):
-        """Row in g of row `r` of the linear maps (the initial slopes follow
-        the path constraints)."""
-        return np.where(r < ndef, r, r - ndef + layout.initial_slice.start)
+    The NLP's w is [vec(X_1); vec(U_1); vec(X_2); vec(U_2); ...; theta] and
+    its g the segments' g one after the other. A point of segment i sees
+    z = [x; u; theta]: theta's columns are shared by every point of every
+    segment, where the scattered entries add up."""
+    segments = tuple(segments)
+    ds = (d,) * len(segments) if isinstance(d, PointDerivatives) else tuple(d)
+    n_theta = segments[0].layout.n_theta
+    cores = [t.layout.n_w - n_theta for t in segments]
+    w_start = np.concatenate([[0], np.cumsum(cores)]).astype(np.int64)
+    g_start = np.concatenate([[0], np.cumsum([t.layout.n_g for t in segments])]).astype(np.int64)
+    nw, ng = int(w_start[-1]) + n_theta, int(g_start[-1])
+    theta_cols = w_start[-1] + np.arange(n_theta)
 
-    weights = np.asarray(transcription.quadrature(ca.DM.eye(nc), h)).ravel()
-
-    def mapped(f):
+    def mapped(f, nc):
         if parallelization == "thread" and threads > 1:
             return f.map(nc, "thread", threads)
         return f.map(nc, parallelization)
 
-    w = ca.vertcat(ca.vec(xs), ca.vec(us))
+    theta = ca.MX.sym("theta", n_theta)
     p = ca.MX.sym("p", 0, 1)
-    xc = xs[:, csi.tolist()]
-    pdata = ca.DM(data)
-
-    # ---- constraint Jacobian ----------------------------------------------------
-    jr, ja = (np.asarray(v, dtype=np.int64) for v in d.jac_sparsity.get_triplet())
-    nnzb = jr.size
-    e = np.arange(nc * nnzb)
-    c_of = e // nnzb
-    k_of = e % nnzb
-    colsel = sel[c_of, ja[k_of]]
-    is_xdot = jr[k_of] < nx
-    # xdot entries go through A_D: column c*nx + r of A_D.
-    ex = e[is_xdot]
-    scatter = sp.csc_matrix(
-        (np.ones(ex.size), (c_of[ex] * nx + jr[k_of[ex]], ex)), shape=(nx * nc, e.size)
-    )
-    m1 = (a_d @ scatter).tocoo()
-    ep = e[~is_xdot]
-    prow = layout.path_slice.start + c_of[ep] * npath + (jr[k_of[ep]] - nx)
-    ax = a_x.tocoo()
-    rows = np.concatenate([g_row(m1.row), prow, g_row(ax.row)])
-    cols = np.concatenate([colsel[m1.col], colsel[ep], ax.col])
-    nvar = m1.nnz + ep.size
-    r_u, c_u, index = _unique_pattern(rows, cols, ng)
-    k_jac = sp.csr_matrix(
-        (np.concatenate([m1.data, np.ones(ep.size)]), (index[:nvar], np.concatenate([m1.col, ep]))),
-        shape=(r_u.size, e.size),
-    )
-    c_jac = np.bincount(index[nvar:], weights=ax.data, minlength=r_u.size)
-    jac_sp = ca.Sparsity.triplet(ng, nw, r_u.tolist(), c_u.tolist())
-
-    q_all, jnz, cost_all, grad_all = mapped(d.jac)(xc, us, pdata)
-    lin = ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :]))
-    g = ca.densify(ca.vertcat(lin[:ndef], ca.vec(q_all[nx:, :]), lin[ndef:]))
-    jac = ca.MX(jac_sp, ca.mtimes(ca.DM(k_jac), ca.vec(jnz)) + ca.DM(c_jac))
-    jac_g = ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
-
-    # ---- objective gradient -----------------------------------------------------
-    gi = np.arange(nc * nz)
-    k_grad = sp.csr_matrix((np.repeat(weights, nz), (sel.ravel(), gi)), shape=(nw, nc * nz))
-    f = ca.densify(ca.mtimes(cost_all, ca.DM(weights)))
-    # IPOPT reads the gradient as a dense vector.
-    grad = ca.densify(ca.mtimes(ca.DM(k_grad), ca.vec(grad_all)))
-    grad_f = ca.Function("nlp_grad_f", [w, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
-
-    # ---- Hessian of the Lagrangian -----------------------------------------------
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", ng)
-    lam_lin = ca.vertcat(lam_g[layout.defects_slice], lam_g[layout.initial_slice])
-    mu = ca.reshape(ca.mtimes(ca.DM(a_d.T.tocsc()), lam_lin), nx, nc)
-    nu_ = ca.reshape(lam_g[layout.path_slice], npath, nc)
-    sigma = lam_f * ca.DM(weights).T
-    hnz = mapped(d.hess)(xc, us, pdata, sigma, ca.vertcat(mu, nu_))
-    hr, hc = (np.asarray(v, dtype=np.int64) for v in d.hess_sparsity.get_triplet())
-    nnzh = hr.size
-    eh = np.arange(nc * nnzh)
-    ch, kh = eh // nnzh, eh % nnzh
-    r_h, c_h, hindex = _unique_pattern(sel[ch, hr[kh]], sel[ch, hc[kh]], nw)
-    k_hess = sp.csr_matrix((np.ones(eh.size), (hindex, eh)), shape=(r_h.size, eh.size))
+    w_parts, g_parts, f_total = [], [], 0
+    jac_rows, jac_cols, jac_values, jac_const_rows, jac_const_cols, jac_const = (
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+    )
+    grad_rows, grad_values = [], []
+    hess_rows, hess_cols, hess_values = [], [], []
+    for i, (t, di) in enumerate(zip(segments, ds, strict=True)):
+        layout, graph, transcription = t.layout, t.graph, t.transcription
+        nx, ns = layout.nx, layout.state_points
+        nu, nc = layout.nu, layout.control_points
+        nz = nx + nu + n_theta
+        xs = ca.MX.sym(f"X{i}", nx, ns)
+        us = ca.MX.sym(f"U{i}", nu, nc)
+        w_parts += [ca.vec(xs), ca.vec(us)]
+        csi = np.asarray(transcription.control_state_index())
+        # Global index of each point's z = [x; u; theta] in w.
+        sel = np.empty((nc, nz), dtype=np.int64)
+        sel[:, :nx] = w_start[i] + csi[:, None] * nx + np.arange(nx)[None, :]
+        sel[:, nx : nx + nu] = w_start[i] + nx * ns + np.arange(nc)[:, None] * nu + np.arange(nu)
+        sel[:, nx + nu :] = theta_cols[None, :]
+        a_x, a_d, ndef = _linear_maps(transcription, nx, ns, nc, graph.step, layout.held)
+        assert ndef == layout.n_defects, "the transcription's defects disagree with the layout"
+        npath = layout.n_path
+
+        def g_row(r, layout=layout, ndef=ndef, i=i):
+            """Row in g of row `r` of the linear maps (the initial slopes
+            follow the path constraints)."""
+            return g_start[i] + np.where(r < ndef, r, r - ndef + layout.initial_slice.start)
+
+        weights = np.asarray(transcription.quadrature(ca.DM.eye(nc), graph.step)).ravel()
+        xc = xs[:, csi.tolist()]
+        pdata = ca.DM(graph.data)
+        thetas = ca.repmat(theta, 1, nc)
+
+        # ---- constraint Jacobian ------------------------------------------------
+        jr, ja = (np.asarray(v, dtype=np.int64) for v in di.jac_sparsity.get_triplet())
+        nnzb = jr.size
+        e = np.arange(nc * nnzb)
+        c_of, k_of = e // nnzb, e % nnzb
+        colsel = sel[c_of, ja[k_of]]
+        is_xdot = jr[k_of] < nx
+        # xdot entries go through A_D: column c*nx + r of A_D.
+        ex = e[is_xdot]
+        scatter = sp.csc_matrix(
+            (np.ones(ex.size), (c_of[ex] * nx + jr[k_of[ex]], ex)), shape=(nx * nc, e.size)
+        )
+        m1 = (a_d @ scatter).tocoo()
+        ep = e[~is_xdot]
+        prow = g_start[i] + layout.path_slice.start + c_of[ep] * npath + (jr[k_of[ep]] - nx)
+        jac_rows.append(np.concatenate([g_row(m1.row), prow]))
+        jac_cols.append(np.concatenate([colsel[m1.col], colsel[ep]]))
+        ax = a_x.tocoo()
+        jac_const_rows.append(g_row(ax.row))
+        jac_const_cols.append(w_start[i] + ax.col)
+        jac_const.append(ax.data)
+
+        q_all, jnz, cost_all, grad_all = mapped(di.jac, nc)(xc, us, pdata, thetas)
+        lin = ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :]))
+        g_parts.append(ca.densify(ca.vertcat(lin[:ndef], ca.vec(q_all[nx:, :]), lin[ndef:])))
+        # (stacked nonzeros, source index of each entry, its coefficient)
+        jac_values.append(
+            (ca.vec(jnz), np.concatenate([m1.col, ep]), np.concatenate([m1.data, np.ones(ep.size)]))
+        )
+
+        # ---- objective gradient -------------------------------------------------
+        f_total = f_total + ca.mtimes(cost_all, ca.DM(weights))
+        grad_rows.append((sel.ravel(), np.repeat(weights, nz)))
+        grad_values.append(ca.vec(grad_all))
+
+        # ---- Hessian of the Lagrangian -------------------------------------------
+        lam_i = lam_g[int(g_start[i]) : int(g_start[i + 1])]
+        lam_lin = ca.vertcat(lam_i[layout.defects_slice], lam_i[layout.initial_slice])
+        mu = ca.reshape(ca.mtimes(ca.DM(a_d.T.tocsc()), lam_lin), nx, nc)
+        nu_ = ca.reshape(lam_i[layout.path_slice], npath, nc)
+        sigma = lam_f * ca.DM(weights).T
+        hnz = mapped(di.hess, nc)(xc, us, pdata, thetas, sigma, ca.vertcat(mu, nu_))
+        hr, hc = (np.asarray(v, dtype=np.int64) for v in di.hess_sparsity.get_triplet())
+        nnzh = hr.size
+        eh = np.arange(nc * nnzh)
+        ch, kh = eh // nnzh, eh % nnzh
+        hess_rows.append(sel[ch, hr[kh]])
+        hess_cols.append(sel[ch, hc[kh]])
+        hess_values.append(ca.vec(hnz))
+
+    w = ca.vertcat(*w_parts, theta)
+
+    # Jacobian: variable entries (from the stacked per-point nonzeros) and
+    # constant ones (A_X), merged into one pattern.
+    sizes = [int(v[0].numel()) for v in jac_values]
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    var_rows = np.concatenate(jac_rows)
+    var_cols = np.concatenate(jac_cols)
+    src = np.concatenate([starts[k] + v[1] for k, v in enumerate(jac_values)])
+    vals = np.concatenate([v[2] for v in jac_values])
+    const_rows = np.concatenate(jac_const_rows)
+    rows = np.concatenate([var_rows, const_rows])
+    cols = np.concatenate([var_cols, np.concatenate(jac_const_cols)])
+    r_u, c_u, index = _unique_pattern(rows, cols, ng)
+    nvar = var_rows.size
+    k_jac = sp.csr_matrix((vals, (index[:nvar], src)), shape=(r_u.size, int(starts[-1])))
+    c_jac = np.bincount(index[nvar:], weights=np.concatenate(jac_const), minlength=r_u.size)
+    jac_sp = ca.Sparsity.triplet(ng, nw, r_u.tolist(), c_u.tolist())
+    jnz_all = ca.vertcat(*[v[0] for v in jac_values])
+    g = ca.vertcat(*g_parts)
+    jac = ca.MX(jac_sp, ca.mtimes(ca.DM(k_jac), jnz_all) + ca.DM(c_jac))
+    jac_g = ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+
+    # Gradient: each point's weighted gradient scattered into w.
+    g_sel = np.concatenate([r for r, _ in grad_rows])
+    g_w = np.concatenate([v for _, v in grad_rows])
+    k_grad = sp.csr_matrix((g_w, (g_sel, np.arange(g_sel.size))), shape=(nw, g_sel.size))
+    f = ca.densify(f_total)
+    # IPOPT reads the gradient as a dense vector.
+    grad = ca.densify(ca.mtimes(ca.DM(k_grad), ca.vertcat(*grad_values)))
+    grad_f = ca.Function("nlp_grad_f", [w, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
+
+    # Hessian: the per-point upper triangles scattered (w's order keeps
+    # them upper) and summed where they overlap (theta).
+    r_h, c_h, hindex = _unique_pattern(np.concatenate(hess_rows), np.concatenate(hess_cols), nw)
+    k_hess = sp.csr_matrix(
+        (np.ones(hindex.size), (hindex, np.arange(hindex.size))), shape=(r_h.size, hindex.size)
+    )
     hess_sp = ca.Sparsity.triplet(nw, nw, r_h.tolist(), c_h.tolist())
-    hess = ca.MX(hess_sp, ca.mtimes(ca.DM(k_hess), ca.vec(hnz)))
+    hess = ca.MX(hess_sp, ca.mtimes(ca.DM(k_hess), ca.vertcat(*hess_values)))
     hess_lag = ca.Function(
         "nlp_hess_l", [w, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )

@@ -23,7 +23,11 @@ __all__ = ["Violation", "ActiveBound", "Diagnosis", "diagnose"]
 #: A variable within this fraction of its bounds' span from a bound is on it.
 ACTIVE_FRACTION = 1e-6
 
-_CONSTRAINTS = {"balance": ("moment balance", "N m"), "equilibrium": ("Hill equilibrium", "-")}
+_CONSTRAINTS = {
+    "balance": ("moment balance", "N m"),
+    "equilibrium": ("Hill equilibrium", "-"),
+    "emg_band": ("activation within the EMG band", "-"),
+}
 
 
 @dataclass(frozen=True)
@@ -108,7 +112,7 @@ def diagnose(solution, top: int = 10) -> Diagnosis:
     """The `top` largest violations and active bounds of `solution`'s iterate."""
     t = solution.transcribed
     layout, problem = t.layout, t.problem
-    g = np.asarray(ca.Function("g", [t.w], [t.g])(solution.w)).ravel()
+    g = t.violation(np.asarray(ca.Function("g", [t.w], [t.g])(solution.w)).ravel())
     h = t.step
     found: list[Violation] = []
 

@@ -355,10 +355,7 @@ def prepare(
         keep = [i for i, n in enumerate(problem.muscles.names) if n not in names]
         if not keep:
             raise InfeasibleProblemError("infeasible problem: every muscle would be dropped")
-        k = np.arange(problem.n_coordinates)
-        smaller = problem.with_(
-            muscles=problem.muscles.subset(keep), data=problem.data.subset(np.asarray(keep), k)
-        )
+        smaller = problem.subset(keep)
         return smaller, Feasibility(mode, found, dropped=names, slack=slack)
     relaxed: dict[str, dict[str, tuple[float, float]]] = dict(problem.muscle_bounds or {})
     for f in muscles:

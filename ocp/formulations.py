@@ -11,7 +11,14 @@ data), vectorised over the muscles:
 4. normalized fiber length state, implicit: dl~M/dt = (v_M^max / l_M^0) u_v, f4 = 0
 
 Path constraints: the moment balance of eq. 11 for every balanced
-coordinate, plus f3 or f4 = 0 in the implicit formulations.
+coordinate, plus f3 or f4 = 0 in the implicit formulations, plus, with EMG
+in ``bound`` or ``driven`` mode, each EMG muscle's activation minus its
+scaled EMG within the band (the only inequality constraints).
+
+Measured data and estimated parameters (:mod:`mrsolve.ocp.tracking`,
+:mod:`mrsolve.ocp.parameters`) make the per-instant function depend on the
+NLP's static parameters theta as well: each EMG channel's scale factor and
+each estimated parameter factor.
 
 A muscle with a rigid tendon has only the activation state. Where a
 muscle-tendon unit is no longer than its tendon's slack length (l_MT <=
@@ -34,6 +41,7 @@ from mrsolve.muscles import activation_derivative, equilibrium
 from mrsolve.muscles.backend import where
 
 from .layout import Stack
+from .parameters import scaled_parameters
 from .problem import MuscleRedundancyProblem
 
 __all__ = [
@@ -44,7 +52,10 @@ __all__ = [
     "moment_arm_pattern",
     "data_stack",
     "data_vector",
+    "theta_stack",
     "bounds",
+    "theta_bounds",
+    "path_bounds",
 ]
 
 #: Time constant with which formulation 1's tendon force state relaxes to
@@ -96,7 +107,16 @@ class Formulation:
             (str(self.extra_control), "muscle", extra),
             ("reserve", "coordinate", coords),
         )
-        path = Stack.of(("balance", "coordinate", coords), ("equilibrium", "muscle", extra))
+        band = (
+            problem.emg.muscles
+            if problem.emg is not None and problem.emg.spec.mode != "track"
+            else ()
+        )
+        path = Stack.of(
+            ("balance", "coordinate", coords),
+            ("equilibrium", "muscle", extra),
+            ("emg_band", "muscle", band),
+        )
         return x, u, path
 
     def control_derivative_rows(self, x: Stack) -> np.ndarray:
@@ -126,14 +146,19 @@ def formulation(number: int | str) -> Formulation:
 
 def data_stack(problem: MuscleRedundancyProblem) -> Stack:
     """The per-instant data p: l_MT [m], v_MT [m/s], moment arms [m]
-    (coordinate after coordinate, each over all muscles), torques [N m]."""
+    (coordinate after coordinate, each over all muscles), torques [N m];
+    with measured data also each EMG muscle's envelope [-] and each
+    measured fiber length [m]."""
     m, k = problem.n_muscles, problem.n_coordinates
     muscles = np.arange(m)
+    emg, us = problem.emg, problem.fiber_lengths
     return Stack.of(
         ("length", "muscle", muscles),
         ("velocity", "muscle", muscles),
         ("moment_arm", "muscle", np.tile(muscles, k)),
         ("torque", "coordinate", np.arange(k)),
+        ("emg", "muscle", () if emg is None else emg.muscles),
+        ("measured_fiber_length", "muscle", () if us is None else us.muscles),
     )
 
 
@@ -143,7 +168,22 @@ def data_vector(problem: MuscleRedundancyProblem, times: np.ndarray) -> np.ndarr
     d = problem.data.sample(times)
     n = times.size
     arms = d.moment_arm.transpose(0, 2, 1).reshape(n, -1)  # coordinate-major
-    return np.column_stack([d.length, d.velocity, arms, d.torque]).T
+    columns = [d.length, d.velocity, arms, d.torque]
+    if problem.emg is not None:
+        columns.append(problem.emg.sample(times)[:, problem.emg.channel_of])
+    if problem.fiber_lengths is not None:
+        columns.append(problem.fiber_lengths.sample(times))
+    return np.column_stack(columns).T
+
+
+def theta_stack(problem: MuscleRedundancyProblem) -> Stack:
+    """The static decision parameters: each EMG channel's scale factor,
+    then each estimated parameter factor."""
+    channels = () if problem.emg is None else np.arange(len(problem.emg.channels))
+    return Stack.of(
+        ("emg_scale", "parameter", channels),
+        ("factor", "parameter", np.arange(len(problem.estimate))),
+    )
 
 
 def moment_arm_pattern(problem: MuscleRedundancyProblem) -> np.ndarray:
@@ -153,15 +193,18 @@ def moment_arm_pattern(problem: MuscleRedundancyProblem) -> np.ndarray:
 
 
 def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Function:
-    """CasADi function (x, u, p) -> (xdot, path, cost integrand) at one
-    instant, laid out as :meth:`Formulation.stacks` and :func:`data_stack`."""
+    """CasADi function (x, u, p, theta) -> (xdot, path, cost integrand) at
+    one instant, laid out as :meth:`Formulation.stacks`, :func:`data_stack`
+    and :func:`theta_stack`."""
     m, k = problem.n_muscles, problem.n_coordinates
-    params = problem.muscles
     xs, us, _ = form.stacks(problem)
-    ps = data_stack(problem)
+    ps, ts = data_stack(problem), theta_stack(problem)
     x = ca.SX.sym("x", xs.size)
     u = ca.SX.sym("u", us.size)
     p = ca.SX.sym("p", ps.size)
+    theta = ca.SX.sym("theta", ts.size)
+    factors = theta[ts.rows("factor")] if "factor" in ts else ca.SX(0, 1)
+    params = scaled_parameters(problem.muscles, problem.estimate, factors)
     a = x[xs.rows("activation")]
     e = u[us.rows("excitation")]
     extra = u[us.rows(form.extra_control)] if form.extra_control in us else None
@@ -191,27 +234,88 @@ def point_function(problem: MuscleRedundancyProblem, form: Formulation) -> ca.Fu
     sdot, path = ca.SX(0, 1), []
     if len(compliant):
         c = np.asarray(compliant).tolist()
-        sdot, equilibrium_path, ft = _contraction(problem, form, c, a[c], x, xs, extra, lmt, vmt)
+        sdot, equilibrium_path, ft = _contraction(
+            params.subset(c), problem, form, a[c], x, xs, extra, lmt[c], vmt[c]
+        )
         force[c] = ft * params.F_M0[c]
         path += equilibrium_path
     balance = ca.mtimes(arms.T, force) + problem.max_reserve * reserve - torque
-    cost = ca.sumsqr(e) + problem.weight * ca.sumsqr(reserve)
+    terms = _cost_terms(problem, form, params, xs, ps, ts, x, p, theta, e, reserve)
+    if problem.emg is not None and problem.emg.spec.mode != "track":
+        em = problem.emg.muscles.tolist()
+        scale = theta[ts.rows("emg_scale")][problem.emg.channel_of.tolist()]
+        path.append(a[em] - scale * p[ps.rows("emg")])
     return ca.Function(
         f"formulation{form.number}",
-        [x, u, p],
-        [ca.vertcat(adot, sdot), ca.vertcat(balance, *path), cost],
-        ["x", "u", "p"],
+        [x, u, p, theta],
+        [ca.vertcat(adot, sdot), ca.vertcat(balance, *path), sum(terms.values())],
+        ["x", "u", "p", "theta"],
         ["xdot", "path", "cost"],
     )
 
 
-def _contraction(problem, form, c, a, x, xs, extra, lmt, vmt):
-    """The contraction dynamics of the compliant muscles `c` (indices):
-    (state derivative, [Hill equilibrium path constraint] or [], normalized
-    tendon force), at one instant."""
-    params = problem.muscles.subset(c)
+def _cost_terms(problem, form, params, xs, ps, ts, x, p, theta, e, reserve) -> dict:
+    """The cost integrand's terms by name (eq. 8's effort and reserves,
+    plus activations, EMG and fiber length tracking where asked), each
+    weighted and, with ``averaged_cost``, divided by its number of entries
+    and the window's duration."""
+    a = x[xs.rows("activation")]
+    emg, us = problem.emg, problem.fiber_lengths
+    averaged = problem.averaged_cost
+
+    def mean(value, count):
+        return value / (count * (problem.solve_t1 - problem.solve_t0)) if averaged else value
+
+    terms = {
+        "effort": problem.effort_weight * mean(ca.sumsqr(e), e.numel()),
+        "reserve": problem.weight * mean(ca.sumsqr(reserve), reserve.numel()),
+    }
+    if problem.activation_weight:
+        terms["activation"] = problem.activation_weight * mean(ca.sumsqr(a), a.numel())
+    if emg is not None and emg.spec.weight:
+        em = emg.muscles.tolist()
+        scale = theta[ts.rows("emg_scale")][emg.channel_of.tolist()]
+        gap = e[em] - scale * p[ps.rows("emg")]
+        terms["emg"] = emg.spec.weight * mean(ca.sumsqr(gap), len(em))
+    if us is not None:
+        measured = us.muscles.tolist()
+        lm = normalized_fiber_length(
+            params, form, xs, x, p[ps.rows("length")], p[ps.rows("velocity")]
+        )
+        generic = problem.muscles.l_M0[measured]
+        gap = (lm[measured] * params.l_M0[measured] - p[ps.rows("measured_fiber_length")]) / generic
+        terms["fiber_length"] = us.spec.weight * mean(ca.sumsqr(gap), len(measured))
+    return terms
+
+
+def normalized_fiber_length(params, form, xs, x, lmt, vmt) -> ca.SX:
+    """(M, 1) normalized fiber lengths lM~ [-] at one instant: of the
+    compliant muscles from their contraction state (the Hill equilibrium
+    for a tendon force state), of the rigid ones from l_MT and v_MT; where
+    the tendon is slack, the pennation width (no length along the tendon)."""
+    m = params.n_muscles
+    lm = ca.SX(m, 1)
+    if form.contraction_state in xs:
+        c = xs.part(form.contraction_state).members.tolist()
+        s = x[xs.rows(form.contraction_state)]
+        pc = params.subset(c)
+        lm[c] = (
+            equilibrium.fiber_length_from_tendon_force(pc, s, lmt[c])
+            if form.contraction_state == "tendon_force"
+            else s
+        )
+    r = np.flatnonzero(params.rigid_tendon).tolist()
+    if r:
+        lm[r] = equilibrium.rigid_tendon_kinematics(params.subset(r), lmt[r], vmt[r])[0]
+    slack = equilibrium.slack_tendon(params, lmt)
+    return where(slack, params.fiber_width / params.l_M0, lm)
+
+
+def _contraction(params, problem, form, a, x, xs, extra, lmt, vmt):
+    """The contraction dynamics of the compliant muscles whose parameters
+    are `params`: (state derivative, [Hill equilibrium path constraint] or
+    [], normalized tendon force), at one instant."""
     s = x[xs.rows(form.contraction_state)]
-    lmt, vmt = lmt[c], vmt[c]
     slack = equilibrium.slack_tendon(params, lmt)
     if form.contraction_state == "tendon_force":
         ft = s
@@ -250,3 +354,29 @@ def bounds(problem: MuscleRedundancyProblem, form: Formulation):
         return lo, hi
 
     return per_instant(xs), per_instant(us)
+
+
+def theta_bounds(problem: MuscleRedundancyProblem) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of the static parameters: each EMG channel's scale factor
+    within the EMG's scale bounds, each estimated factor within its
+    group's."""
+    pairs = []
+    if problem.emg is not None:
+        pairs += [problem.emg.spec.scale] * len(problem.emg.channels)
+    pairs += [g.bounds for g in problem.estimate]
+    lo = np.array([p[0] for p in pairs], dtype=float)
+    hi = np.array([p[1] for p in pairs], dtype=float)
+    return lo, hi
+
+
+def path_bounds(
+    problem: MuscleRedundancyProblem, form: Formulation
+) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of the path constraints per instant: 0 for the equalities,
+    the band +-delta for the EMG band."""
+    _, _, path = form.stacks(problem)
+    lo, hi = np.zeros(path.size), np.zeros(path.size)
+    if "emg_band" in path:
+        band = problem.emg.spec.band
+        lo[path.rows("emg_band")], hi[path.rows("emg_band")] = -band, band
+    return lo, hi

@@ -14,7 +14,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .formulations import Formulation, bounds, data_vector, point_function
+from .formulations import (
+    Formulation,
+    bounds,
+    data_vector,
+    path_bounds,
+    point_function,
+    theta_bounds,
+    theta_stack,
+)
 from .layout import Layout
 from .problem import MuscleRedundancyProblem
 from .transcription import Transcription
@@ -28,10 +36,11 @@ class PointGraph:
     (:mod:`mrsolve.ocp.derivatives`).
 
     Attributes:
-        function: The formulation's per-instant (x, u, p) -> (xdot, path,
-            cost) (SX).
+        function: The formulation's per-instant (x, u, p, theta) -> (xdot,
+            path, cost) (SX).
         states: The NLP's state matrix X (nx, ns) (MX symbol).
         controls: The control matrix U (nu, nc) (MX symbol).
+        theta: The static parameters (n_theta, 1) (MX symbol).
         data: Per-point data p (n_data, nc).
         step: Mesh step h [s].
     """
@@ -39,6 +48,7 @@ class PointGraph:
     function: ca.Function
     states: ca.MX
     controls: ca.MX
+    theta: ca.MX
     data: np.ndarray
     step: float
 
@@ -50,8 +60,9 @@ class Transcribed:
     Attributes:
         problem, form, transcription: What it was made from.
         layout: Positions of every variable and constraint in w and g.
-        w, f, g: The NLP's variables, objective and constraints (= 0) (MX).
+        w, f, g: The NLP's variables, objective and constraints (MX).
         lbx, ubx: Bounds of w.
+        lbg, ubg: Bounds of g (0 but for the EMG band).
         state_times, control_times: Grids [s].
         graph: The per-instant function and symbols the NLP is built from.
         free_start: Whether the initial state is left free (see
@@ -70,12 +81,34 @@ class Transcribed:
     state_times: np.ndarray
     control_times: np.ndarray
     graph: PointGraph
+    lbg: np.ndarray
+    ubg: np.ndarray
     free_start: bool = True
 
     @property
     def nlp(self) -> dict:
         """CasADi's NLP dict (x, f, g)."""
         return {"x": self.w, "f": self.f, "g": self.g}
+
+    @property
+    def segments(self) -> tuple[Transcribed, ...]:
+        """The transcribed trials the NLP is made of (this one), in w's
+        order (:mod:`mrsolve.ocp.estimation` joins several)."""
+        return (self,)
+
+    @property
+    def n_w(self) -> int:
+        return self.layout.n_w
+
+    @property
+    def n_g(self) -> int:
+        return self.layout.n_g
+
+    def violation(self, g: np.ndarray) -> np.ndarray:
+        """How far each constraint value of `g` lies outside its bounds
+        (signed; 0 inside)."""
+        g = np.asarray(g, dtype=float).ravel()
+        return g - np.clip(g, self.lbg, self.ubg)
 
     @property
     def step(self) -> float:
@@ -86,8 +119,8 @@ class Transcribed:
         """States (nx, ns) and controls (nu, nc) from an NLP vector."""
         return self.layout.split(w)
 
-    def join(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.layout.join(x, u)
+    def join(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+        return self.layout.join(x, u, theta)
 
 
 def transcribe(
@@ -95,11 +128,13 @@ def transcribe(
     form: Formulation,
     transcription: Transcription,
     free_start: bool = True,
+    theta: ca.MX | None = None,
 ) -> Transcribed:
     """Build the NLP. With `free_start` (the initial state left to the
     optimizer) the initial slopes of the states whose derivative is a
     control are held (:meth:`Transcription.initial_slopes`); with the initial
-    state imposed there is no such freedom to remove."""
+    state imposed there is no such freedom to remove. `theta`: the static
+    parameters' symbol, when several trials share it (default: a new one)."""
     fn = point_function(problem, form)
     x_stack, u_stack, path_stack = form.stacks(problem)
     t0, t1 = problem.solve_t0, problem.solve_t1
@@ -109,8 +144,12 @@ def transcribe(
     ns, nc = ts.size, tc.size
     xs = ca.MX.sym("X", x_stack.size, ns)
     us = ca.MX.sym("U", u_stack.size, nc)
+    t_stack = theta_stack(problem)
+    if theta is None:
+        theta = ca.MX.sym("theta", t_stack.size)
     p = data_vector(problem, tc)
-    xdot, path, cost = fn.map(nc)(xs[:, transcription.control_state_index()], us, ca.DM(p))
+    xc = xs[:, transcription.control_state_index()]
+    xdot, path, cost = fn.map(nc)(xc, us, ca.DM(p), ca.repmat(theta, 1, nc))
     defects = transcription.defects(xs, xdot, h)
     held = (
         form.control_derivative_rows(x_stack)
@@ -126,10 +165,18 @@ def transcribe(
         control_points=nc,
         defect_points=int(defects.numel()) // x_stack.size,
         held=held,
+        theta=t_stack,
     )
     g = ca.vertcat(ca.vec(defects), ca.vec(path), initial)
-    w = ca.vertcat(ca.vec(xs), ca.vec(us))
-    lbx, ubx = layout.bounds(*bounds(problem, form))
+    w = ca.vertcat(ca.vec(xs), ca.vec(us), theta)
+    lbx, ubx = layout.bounds(*bounds(problem, form), theta_bounds(problem))
+    path_lo, path_hi = path_bounds(problem, form)
+    lbg = np.concatenate(
+        [np.zeros(layout.n_defects), np.tile(path_lo, nc), np.zeros(layout.n_initial)]
+    )
+    ubg = np.concatenate(
+        [np.zeros(layout.n_defects), np.tile(path_hi, nc), np.zeros(layout.n_initial)]
+    )
     return Transcribed(
         problem,
         form,
@@ -142,6 +189,8 @@ def transcribe(
         ubx,
         ts,
         tc,
-        PointGraph(fn, xs, us, p, h),
+        PointGraph(fn, xs, us, theta, p, h),
+        lbg,
+        ubg,
         free_start,
     )

@@ -25,6 +25,16 @@ from mrsolve.muscles import MuscleParameters
 from mrsolve.muscles.curves import CURVE_SETS
 from scipy.interpolate import CubicSpline
 
+from .parameters import ParameterGroup, check_groups
+from .tracking import (
+    EMGData,
+    EMGSpec,
+    FiberLengthData,
+    FiberLengthSpec,
+    load_emg,
+    load_fiber_lengths,
+)
+
 __all__ = ["Bounds", "MuscleRedundancyProblem", "ProblemData", "ProblemSpec", "build_problem"]
 
 #: A muscle spans a coordinate when its moment arm exceeds this anywhere [m].
@@ -114,6 +124,20 @@ class ProblemSpec:
             ``none``.
         ignore_unsupported: Drop model elements mrsolve does not model, with
             a warning, instead of refusing the model.
+        effort_weight: Weight of the squared excitations [-] (the paper's
+            1; the MuscleRedundancySolver's ``wAct``).
+        activation_weight: Weight of the squared activations [-] (0 in the
+            paper).
+        averaged_cost: Divide each cost term by its number of entries
+            (muscles, coordinates, EMG muscles, measured fibers) and the
+            integral by the window's duration, as the MuscleRedundancySolver
+            does (its weights then mean the same here); False: the paper's
+            eq. 8.
+        emg: EMG informing the problem (:class:`~mrsolve.ocp.tracking.EMGSpec`).
+        fiber_lengths: Measured fiber lengths to track
+            (:class:`~mrsolve.ocp.tracking.FiberLengthSpec`).
+        estimate: Muscle parameters estimated with the solution
+            (:class:`~mrsolve.ocp.parameters.ParameterGroup`, one factor each).
     """
 
     model: str
@@ -137,6 +161,12 @@ class ProblemSpec:
     fiber_damping: float = 0.0
     rigid_tendons: str = "model"
     ignore_unsupported: bool = False
+    effort_weight: float = 1.0
+    activation_weight: float = 0.0
+    averaged_cost: bool = False
+    emg: EMGSpec | None = None
+    fiber_lengths: FiberLengthSpec | None = None
+    estimate: tuple[ParameterGroup, ...] = ()
 
     def __post_init__(self) -> None:
         def path(value):
@@ -178,6 +208,31 @@ class ProblemSpec:
             raise OptionError("fiber_damping", self.fiber_damping, "a number >= 0")
         if self.rigid_tendons not in ("model", "all", "none"):
             raise OptionError("rigid_tendons", self.rigid_tendons, "model, all or none")
+        if not float(self.effort_weight) > 0:
+            raise OptionError("effort_weight", self.effort_weight, "a number > 0")
+        if not float(self.activation_weight) >= 0:
+            raise OptionError("activation_weight", self.activation_weight, "a number >= 0")
+        if isinstance(self.emg, dict):
+            object.__setattr__(self, "emg", EMGSpec.from_dict(self.emg))
+        if isinstance(self.fiber_lengths, (str, Path)):
+            object.__setattr__(self, "fiber_lengths", FiberLengthSpec(str(self.fiber_lengths)))
+        elif isinstance(self.fiber_lengths, dict):
+            object.__setattr__(self, "fiber_lengths", FiberLengthSpec(**self.fiber_lengths))
+        groups = (
+            (self.estimate,) if isinstance(self.estimate, (ParameterGroup, dict)) else self.estimate
+        )
+        object.__setattr__(
+            self,
+            "estimate",
+            tuple(
+                g if isinstance(g, ParameterGroup) else ParameterGroup.from_dict(g) for g in groups
+            ),
+        )
+
+    @property
+    def informed(self) -> bool:
+        """Whether measured data or estimated parameters enter the problem."""
+        return bool(self.emg or self.fiber_lengths or self.estimate)
 
     def with_(self, **changes) -> ProblemSpec:
         return replace(self, **changes)
@@ -188,6 +243,9 @@ class ProblemSpec:
         d["coordinates"] = list(self.coordinates)
         d["muscles"] = None if self.muscles is None else list(self.muscles)
         d["bounds"] = self.bounds.to_dict()
+        d["emg"] = None if self.emg is None else self.emg.to_dict()
+        d["fiber_lengths"] = None if self.fiber_lengths is None else self.fiber_lengths.to_dict()
+        d["estimate"] = [g.to_dict() for g in self.estimate]
         return d
 
     @staticmethod
@@ -216,6 +274,10 @@ class ProblemSpec:
             motion=absolute(self.motion),
             loads=absolute(self.loads),
             id_file=absolute(self.id_file),
+            emg=None if self.emg is None else replace(self.emg, file=absolute(self.emg.file)),
+            fiber_lengths=None
+            if self.fiber_lengths is None
+            else replace(self.fiber_lengths, file=absolute(self.fiber_lengths.file)),
         )
 
 
@@ -280,6 +342,12 @@ class MuscleRedundancyProblem:
         path_switches: Where the paths of the problem's muscles switch
             (a wrap engages, disengages or changes side) in the data, as
             :class:`~mrsolve.kinematics.window.WindowData` lists them.
+        effort_weight, activation_weight, averaged_cost: As
+            :class:`ProblemSpec`'s.
+        emg: EMG of some of the muscles (:class:`~mrsolve.ocp.tracking.EMGData`).
+        fiber_lengths: Measured fiber lengths of some of the muscles
+            (:class:`~mrsolve.ocp.tracking.FiberLengthData`).
+        estimate: Estimated parameter factors, one decision variable each.
     """
 
     muscles: MuscleParameters
@@ -295,6 +363,19 @@ class MuscleRedundancyProblem:
     solved: tuple[float, float] | None = None
     muscle_bounds: dict | None = None
     path_switches: tuple[dict, ...] = ()
+    effort_weight: float = 1.0
+    activation_weight: float = 0.0
+    averaged_cost: bool = False
+    emg: EMGData | None = None
+    fiber_lengths: FiberLengthData | None = None
+    estimate: tuple[ParameterGroup, ...] = ()
+
+    @property
+    def informed(self) -> bool:
+        """Whether measured data or estimated parameters enter the problem
+        (its cost or constraints couple muscles through shared decision
+        variables, so it is solved as one block)."""
+        return bool(self.emg is not None or self.fiber_lengths is not None or self.estimate)
 
     @property
     def n_muscles(self) -> int:
@@ -317,6 +398,27 @@ class MuscleRedundancyProblem:
     def with_(self, **changes) -> MuscleRedundancyProblem:
         """A copy with some fields changed (e.g. ``bounds=...``)."""
         return replace(self, **changes)
+
+    def subset(self, muscles, coordinates=None) -> MuscleRedundancyProblem:
+        """The problem of some of its muscles (indices) balancing some of
+        its coordinates (indices; None: all), with the same window, weights
+        and bounds, and the measured data of those muscles."""
+        mi = np.asarray(muscles, dtype=int)
+        ci = np.arange(self.n_coordinates) if coordinates is None else np.asarray(coordinates)
+        names = [self.muscles.names[int(i)] for i in mi]
+        for g in self.estimate:
+            missing = [m for m in g.muscles if m not in names]
+            if missing:
+                raise MrsolveError(
+                    f"cannot leave out {', '.join(missing)}: its {g.parameter} is estimated"
+                )
+        return self.with_(
+            muscles=self.muscles.subset(mi),
+            coordinates=tuple(self.coordinates[int(j)] for j in ci),
+            data=self.data.subset(mi, ci),
+            emg=None if self.emg is None else self.emg.subset(mi),
+            fiber_lengths=None if self.fiber_lengths is None else self.fiber_lengths.subset(mi),
+        )
 
 
 def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedundancyProblem:
@@ -367,6 +469,15 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
     times = motion.table.times
     t0 = float(times[0] if spec.t0 is None else spec.t0)
     t1 = float(times[-1] if spec.t1 is None else spec.t1)
+    solved = (float(data.times[0]), float(data.times[-1]))
+    names = tuple(names)
+    check_groups(spec.estimate, names)
+    emg = None if spec.emg is None else load_emg(spec.emg, names, *solved)
+    fibers = (
+        None
+        if spec.fiber_lengths is None
+        else load_fiber_lengths(spec.fiber_lengths, names, *solved)
+    )
     return MuscleRedundancyProblem(
         params,
         spec.coordinates,
@@ -379,4 +490,10 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
         bounds=spec.bounds,
         spec=spec,
         path_switches=tuple(s for s in window.switches if s["muscle"] in names),
+        effort_weight=float(spec.effort_weight),
+        activation_weight=float(spec.activation_weight),
+        averaged_cost=bool(spec.averaged_cost),
+        emg=emg,
+        fiber_lengths=fibers,
+        estimate=spec.estimate,
     )

@@ -89,6 +89,35 @@ class Solution:
         return self.transcribed.problem
 
     @property
+    def theta(self) -> np.ndarray:
+        """The static parameters (EMG scale factors, then parameter
+        factors; none in the paper's problem)."""
+        return self.layout.parameters(self.w)
+
+    def _theta_part(self, name: str) -> np.ndarray:
+        ts = self.layout.theta
+        return self.theta[ts.rows(name)] if name in ts else np.zeros(0)
+
+    @property
+    def emg_scales(self) -> np.ndarray:
+        """Each EMG channel's scale factor [-] (``problem.emg.channels``)."""
+        return self._theta_part("emg_scale")
+
+    @property
+    def factors(self) -> np.ndarray:
+        """Each estimated parameter group's factor [-] (``problem.estimate``)."""
+        return self._theta_part("factor")
+
+    @cached_property
+    def muscles(self):
+        """The muscles' parameters as solved: the problem's, with the
+        estimated factors applied
+        (:class:`~mrsolve.muscles.MuscleParameters`)."""
+        from .parameters import scaled_parameters
+
+        return scaled_parameters(self.problem.muscles, self.problem.estimate, self.factors)
+
+    @property
     def layout(self):
         return self.transcribed.layout
 
@@ -151,7 +180,7 @@ class Solution:
         slack (l_MT <= l_T^s f_t^-1(0)) the force is 0 and the fiber length the
         pennation width (no length along the tendon)."""
         _, si, _ = self._mesh()
-        params, form = self.problem.muscles, self.transcribed.form
+        params, form = self.muscles, self.transcribed.form
         data = self._data()
         n, m = si.size, params.n_muscles
         force, fiber = np.zeros((n, m)), np.zeros((n, m))
@@ -185,9 +214,9 @@ class Solution:
     @property
     def tendon_forces(self) -> np.ndarray:
         """(n, M) tendon forces [N]."""
-        return self.normalized_tendon_forces * self.problem.muscles.F_M0
+        return self.normalized_tendon_forces * self.muscles.F_M0
 
     @property
     def fiber_lengths(self) -> np.ndarray:
         """(n, M) fiber lengths [m]."""
-        return self._muscle_states()[1] * self.problem.muscles.l_M0
+        return self._muscle_states()[1] * self.muscles.l_M0

@@ -166,7 +166,7 @@ def start_violation(t: Transcribed, w0: np.ndarray) -> float:
     """Largest absolute constraint value of `t`'s NLP at `w0` (mixed units:
     defects in state units per second, moments in N m, normalized forces)."""
     g = ca.Function("start_violation", [t.w], [t.g])
-    values = np.asarray(g(w0)).ravel()
+    values = t.violation(np.asarray(g(w0)).ravel())
     return float(np.abs(values).max()) if values.size else 0.0
 
 
@@ -236,22 +236,16 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
         opts["iteration_callback"] = _IterationCallback(t, options.progress)
     if options.derivatives == "casadi":
         return opts
-    d = point_derivatives(t.graph.function)
-    if options.codegen:
-        from mrsolve.models.paths import cache_dir
+    ds = []
+    for segment in t.segments:
+        d = point_derivatives(segment.graph.function)
+        if options.codegen:
+            from mrsolve.models.paths import cache_dir
 
-        d = compiled(d, cache_dir() / "codegen")
+            d = compiled(d, cache_dir() / "codegen")
+        ds.append(d)
     threads = int(options.threads)
-    opts.update(
-        assemble(
-            d,
-            t.transcription,
-            t.layout,
-            t.graph,
-            "thread" if threads > 1 else "serial",
-            threads,
-        )
-    )
+    opts.update(assemble(ds, t.segments, "thread" if threads > 1 else "serial", threads))
     # The multipliers come from IPOPT; CasADi's own gradient of the
     # Lagrangian (to recompute them after the solve) is not needed.
     opts["no_nlp_grad"] = True
@@ -261,11 +255,12 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
 
 class _IterationCallback(ca.Callback):
     """Calls ``progress(iteration, objective, largest violation)`` after
-    each IPOPT iteration (the constraints are equalities, g = 0)."""
+    each IPOPT iteration."""
 
     def __init__(self, t: Transcribed, progress: Callable[[int, float, float], None]):
         ca.Callback.__init__(self)
-        self.nx, self.ng = t.layout.n_w, t.layout.n_g
+        self.nx, self.ng = t.n_w, t.n_g
+        self.violation = t.violation
         self.progress, self.count = progress, 0
         self.construct("mrsolve_progress", {})
 
@@ -293,7 +288,7 @@ class _IterationCallback(ca.Callback):
 
     def eval(self, arg):
         self.count += 1
-        g = np.asarray(arg[ca.nlpsol_out().index("g")])
+        g = self.violation(np.asarray(arg[ca.nlpsol_out().index("g")]))
         f = float(arg[ca.nlpsol_out().index("f")])
         self.progress(self.count, f, float(np.abs(g).max()) if g.size else 0.0)
         return [0]
@@ -332,7 +327,7 @@ class Solver:
         """Solve from `w0` (bounds default to the NLP's; `multipliers`: a
         solution of the same NLP whose multipliers start a warm start)."""
         t = self.transcribed
-        kw = {"x0": w0, "lbg": 0.0, "ubg": 0.0}
+        kw = {"x0": w0, "lbg": t.lbg, "ubg": t.ubg}
         kw["lbx"] = t.lbx if lbx is None else lbx
         kw["ubx"] = t.ubx if ubx is None else ubx
         if multipliers is not None:
@@ -404,7 +399,9 @@ def solve(
     if fixed_initial_state is not None:
         initial = t.layout.states_slice.start + np.arange(t.layout.nx)
         lbx[initial] = ubx[initial] = fixed_initial_state
-    parts = blocks(problem) if options.decompose else ()
+    # Measured data and estimated parameters couple the muscles through
+    # shared decision variables: one block.
+    parts = blocks(problem) if options.decompose and not problem.informed else ()
     build = time.perf_counter() - started
     if len(parts) <= 1:
         sol = Solver(t, options, w0).run(w0, lbx=lbx, ubx=ubx, guess=name, build_seconds=build)

@@ -67,7 +67,7 @@ def _dense(m) -> np.ndarray:
 @pytest.mark.parametrize("number", [1, 2, 3, 4])
 def test_assembled_equals_casadi(problem, number, transcription):
     t = transcribe(problem, formulation(number), make(transcription, INTERVALS))
-    fns = assemble(point_derivatives(t.graph.function), t.transcription, t.layout, t.graph)
+    fns = assemble(point_derivatives(t.graph.function), [t])
     rng = np.random.default_rng(number)
     # Near the hot guess: a plausible point, where the explicit formulations'
     # inverse force-velocity curve is finite (far from it CasADi's reverse
