@@ -108,8 +108,10 @@ class IKSetup:
     coordinate_tasks: tuple[IKCoordinateTask, ...] = ()
 
 
-class _Reader:
-    """One pass over one setup document; names the file in every error."""
+class SetupReader:
+    """One pass over one OpenSim tool setup document; names the file in every
+    error (the ScaleTool's reader, :mod:`~mrsolve.kinematics.scale_setup`,
+    builds on it)."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -175,15 +177,18 @@ class _Reader:
             t.get("name", ""), self.flag(t, "apply", True), self.weight(t), kind, value
         )
 
-    def read(self, tool: ET.Element) -> IKSetup:
+    def tasks(
+        self, owner: ET.Element
+    ) -> tuple[tuple[IKMarkerTask, ...], tuple[IKCoordinateTask, ...]]:
+        """The marker and coordinate tasks of `owner`'s ``IKTaskSet``."""
         markers, coordinates = [], []
-        objects = tool.find("IKTaskSet/objects")
+        objects = owner.find("IKTaskSet/objects")
         for t in list(objects) if objects is not None else []:
             if t.tag == "IKMarkerTask":
                 markers.append(self.marker_task(t))
             elif t.tag == "IKCoordinateTask":
                 coordinates.append(self.coordinate_task(t))
-            else:
+            elif t.tag is not ET.Comment:
                 raise self.fail(t, "unknown task type; expected IKMarkerTask or IKCoordinateTask")
         for tasks in (markers, coordinates):
             names = [t.name for t in tasks]
@@ -193,8 +198,12 @@ class _Reader:
                     f"tasks named {', '.join(twice)} appear twice" if twice else "a nameless task"
                 )
                 raise self.fail(
-                    tool.find("IKTaskSet"), f"{what}; each task names one marker or coordinate"
+                    owner.find("IKTaskSet"), f"{what}; each task names one marker or coordinate"
                 )
+        return tuple(markers), tuple(coordinates)
+
+    def read(self, tool: ET.Element) -> IKSetup:
+        markers, coordinates = self.tasks(tool)
         return IKSetup(
             source=str(self.path),
             name=tool.get("name", ""),
@@ -208,8 +217,8 @@ class _Reader:
             constraint_weight=self.number(tool, "constraint_weight", math.inf),
             report_errors=self.flag(tool, "report_errors", True),
             report_marker_locations=self.flag(tool, "report_marker_locations", False),
-            marker_tasks=tuple(markers),
-            coordinate_tasks=tuple(coordinates),
+            marker_tasks=markers,
+            coordinate_tasks=coordinates,
         )
 
     def time_range(self, tool: ET.Element) -> tuple[float, float]:
@@ -266,4 +275,4 @@ def read_ik_setup(path: str | os.PathLike[str]) -> IKSetup:
         raise DataFileError(
             str(p), f"<{root.tag}> holds no <InverseKinematicsTool>; not an IK setup file"
         )
-    return _Reader(p).read(tool)
+    return SetupReader(p).read(tool)

@@ -66,6 +66,11 @@ class MarkerTrajectories:
     def __iter__(self):
         return iter((self.times, self.names, self.positions))
 
+    @property
+    def unit(self) -> float:
+        """Length of one unit of the file (``units``) [m]."""
+        return _UNIT_TO_M[self.units.lower()]
+
     def marker(self, name: str) -> np.ndarray:
         """Trajectory of one marker, shape ``(n, 3)`` [m]."""
         try:

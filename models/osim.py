@@ -47,7 +47,17 @@ from .model import (
     frozen_array,
 )
 
-__all__ = ["read_osim", "JOINT_TYPES", "MUSCLE_TYPES", "WRAP_TYPES", "UNSUPPORTED"]
+__all__ = [
+    "read_osim",
+    "read_osim_document",
+    "document_frames",
+    "parse_xml",
+    "resolve_socket",
+    "JOINT_TYPES",
+    "MUSCLE_TYPES",
+    "WRAP_TYPES",
+    "UNSUPPORTED",
+]
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
@@ -164,7 +174,33 @@ def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
             and ``ignore_unsupported`` is false.
     """
     path = Path(path)
-    root = parse_xml(path)
+    return read_osim_document(parse_xml(path), path, ignore_unsupported=ignore_unsupported)
+
+
+def read_osim_document(
+    root: ET.Element, source: str | Path, *, ignore_unsupported: bool = False
+) -> Model:
+    """The :class:`Model` of an `.osim` document already parsed (its root
+    ``<OpenSimDocument>``; XML comments are skipped), as :func:`read_osim`
+    reads it; `source` names it in errors and becomes ``Model.source``."""
+    return _document_reader(root, source, ignore_unsupported).read()
+
+
+def document_frames(root: ET.Element, source: str | Path) -> dict[str, tuple[str, Transform]]:
+    """Every physical frame of an OpenSim 4 document by component path
+    (``/ground``, ``/bodyset/femur_r``, ``/jointset/hip_r/pelvis_offset``):
+    the body it is fixed in (its base frame) and its pose in that body."""
+    reader = _document_reader(root, source, False)
+    if not reader.v4:
+        raise ModelFileError(
+            str(source), "<OpenSimDocument>", "frames are read from OpenSim 4 documents only"
+        )
+    reader.read_bodies_v4()
+    return dict(reader.frames)
+
+
+def _document_reader(root: ET.Element, source: str | Path, ignore: bool) -> _Reader:
+    path = Path(source)
     model_elem = root.find("Model") if root.tag == "OpenSimDocument" else None
     if model_elem is None:
         raise ModelFileError(
@@ -174,8 +210,22 @@ def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
         version = int(root.get("Version", "40000"))
     except ValueError:
         raise ModelFileError(str(path), "<OpenSimDocument>", "Version is not an integer") from None
-    reader = _Reader(path, model_elem, version, ignore_unsupported)
-    return reader.read()
+    return _Reader(path, _without_comments(model_elem), version, ignore)
+
+
+def _without_comments(elem: ET.Element) -> ET.Element:
+    """`elem` itself when it holds no XML comment, else a copy without them
+    (the reader takes every child for an element)."""
+    if not any(e.tag is ET.Comment for e in elem.iter()):
+        return elem
+
+    def copy(e: ET.Element) -> ET.Element:
+        out = ET.Element(e.tag, e.attrib)
+        out.text, out.tail = e.text, e.tail
+        out.extend(copy(c) for c in e if c.tag is not ET.Comment)
+        return out
+
+    return copy(elem)
 
 
 class _Reader:
@@ -338,7 +388,7 @@ class _Reader:
                     progress.append((owner_path, f))
                     continue
                 fpath = f"{owner_path}/{f.get('name')}"
-                parent_path = _resolve(fpath, _text(f, "socket_parent"))
+                parent_path = resolve_socket(fpath, _text(f, "socket_parent"))
                 if parent_path not in self.frames:
                     continue
                 body, x_parent = self.frames[parent_path]
@@ -362,7 +412,7 @@ class _Reader:
             pending = [p for p in pending if p not in progress]
 
     def frame(self, owner_path: str, socket: str, elem: ET.Element) -> tuple[str, Transform]:
-        path = _resolve(owner_path, socket)
+        path = resolve_socket(owner_path, socket)
         if path not in self.frames:
             raise self.err(elem, f"frame {socket!r} not found (resolved to {path})")
         return self.frames[path]
@@ -391,7 +441,7 @@ class _Reader:
             if not file:
                 continue
             socket = _text(g, "socket_frame") or ".."
-            frame_path = _resolve(f"/bodyset/{name}/{g.get('name')}", socket)
+            frame_path = resolve_socket(f"/bodyset/{name}/{g.get('name')}", socket)
             offset = self.frames.get(frame_path, (name, Transform()))[1]
             out.append(
                 MeshGeometry(
@@ -851,13 +901,15 @@ def _motion_type(axes: tuple[TransformAxis, ...], coordinate: str) -> str:
     return motion or "coupled"
 
 
-def parse_xml(path: Path) -> ET.Element:
-    """The root element of an XML model file; a missing, unreadable or
-    malformed file raises :class:`ModelFileError` naming it."""
+def parse_xml(path: Path, *, comments: bool = False) -> ET.Element:
+    """The root element of an XML model file (with its comments, if asked: to
+    write the document back); a missing, unreadable or malformed file raises
+    :class:`ModelFileError` naming it."""
     if not path.is_file():
         raise ModelFileError(str(path), "", "file not found")
     try:
-        return ET.parse(path).getroot()
+        parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=comments))
+        return ET.parse(path, parser=parser).getroot()
     except ET.ParseError as e:
         raise ModelFileError(str(path), "", f"malformed XML ({e})") from None
     except OSError as e:
@@ -885,7 +937,7 @@ def _describe(elem: ET.Element | None) -> str:
     return f"<{elem.tag} name={name!r}>" if name else f"<{elem.tag}>"
 
 
-def _resolve(owner_path: str, socket: str) -> str:
+def resolve_socket(owner_path: str, socket: str) -> str:
     """OpenSim component path of a socket's target: absolute, or relative to
     the component that owns the socket."""
     if socket.startswith("/"):
