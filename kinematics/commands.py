@@ -1,5 +1,5 @@
-"""The kinematics layer's commands: ``mrsolve geometry``, ``id``, ``fk`` and
-``ik``."""
+"""The kinematics layer's commands: ``mrsolve geometry``, ``id``, ``fk``,
+``ik`` and ``scale``."""
 
 from __future__ import annotations
 
@@ -114,6 +114,22 @@ def _ik(a: argparse.Namespace) -> int:
     return 0
 
 
+def _scale(a: argparse.Namespace) -> int:
+    from mrsolve.models.commandline import output_file
+    from mrsolve.models.files import ensure_folder
+    from mrsolve.models.osim_writer import write_osim
+
+    from .scaling import scale_model
+
+    started = time.perf_counter()
+    out = output_file(a.out, ".osim")
+    say = (lambda _line: None) if a.quiet else (lambda line: print(line, flush=True))
+    result = scale_model(a.setup, a.model, say, static_pose=a.static_pose)
+    ensure_folder(out.resolve().parent)
+    report_written([write_osim(result.document, out)], started)
+    return 0
+
+
 def _common(p: argparse.ArgumentParser, loads: bool = False) -> None:
     p.add_argument("--model", required=True, help="OpenSim model (.osim)")
     p.add_argument("--ik", required=True, help="inverse kinematics motion (.mot/.sto)")
@@ -169,3 +185,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="do not show the frames done")
     add_flags(p, unsupported=False)
     p.set_defaults(run=_ik)
+
+    p = sub.add_parser(
+        "scale",
+        help="scale a generic model to a subject (as OpenSim's ScaleTool): .osim out",
+        description="Run an OpenSim scale setup: the marker set on the generic model, "
+        "measurement-based and manual scale factors (body masses, inertias, joint frames, path "
+        "points, wrap surfaces, markers; muscle fiber and tendon slack lengths by the path "
+        "length ratio at the default pose), then marker placement on the static trial (its "
+        "pose solved by inverse kinematics). Writes the scaled model, which OpenSim opens.",
+    )
+    p.add_argument("--model", help="generic OpenSim model (.osim; default: the setup's)")
+    p.add_argument("--setup", required=True, help="OpenSim scale setup (.xml)")
+    p.add_argument("--out", required=True, help="the scaled model to write (.osim)")
+    p.add_argument(
+        "--static-pose",
+        help="place the markers at this pose (.mot/.sto: coordinates, or OpenSim's static "
+        "pose states) instead of solving it",
+    )
+    p.add_argument("--quiet", action="store_true", help="do not show the steps")
+    add_flags(p, unsupported=False)
+    p.set_defaults(run=_scale)

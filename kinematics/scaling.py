@@ -56,7 +56,7 @@ import os
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -75,9 +75,11 @@ from mrsolve.models.scale import PATH_SCALED_MUSCLES, scale_document, scale_musc
 from .couplers import dependent_values
 from .ik_setup import IKSetup
 from .inverse_kinematics import IKResult, inverse_kinematics
+from .motion import coordinate_values
 from .muscle_paths import body_kinematics, path_geometry
 from .scale_setup import MarkerPlacerSetup, ModelScalerSetup, ScaleSetup, read_scale_setup
 from .skeleton import Skeleton
+from .storage import read_table
 from .trc import MarkerTrajectories, read_trc
 
 __all__ = [
@@ -93,6 +95,7 @@ __all__ = [
     "scale_factors",
     "scale_model",
     "path_length_ratios",
+    "static_pose_from_file",
 ]
 
 #: A time range may end before the trial starts, or start after it ends, by
@@ -373,7 +376,7 @@ def place_markers(
     markers: MarkerTrajectories,
     source: str = "",
     *,
-    static_pose: np.ndarray | None = None,
+    static_pose: np.ndarray | str | os.PathLike[str] | None = None,
     model_source: str = "",
 ) -> tuple[ET.Element, MarkerPlacement]:
     """Marker placement (step 4 of the module docstring) on the model
@@ -386,8 +389,9 @@ def place_markers(
             `markers` is).
         markers: The static trial.
         source: The setup file, for messages.
-        static_pose: The static pose (n_coord,) [rad or m] to place the
-            markers at, instead of solving it.
+        static_pose: The static pose to place the markers at, instead of
+            solving it: (n_coord,) [rad or m], or a motion file
+            (:func:`static_pose_from_file`).
         model_source: The model's file, for messages.
 
     Raises:
@@ -430,6 +434,8 @@ def place_markers(
         )
         pose = inverse_kinematics(model, static, setup)
         q = pose.q[0]
+    elif isinstance(static_pose, (str, os.PathLike)):
+        q = static_pose_from_file(model, static_pose)
     else:
         q = np.asarray(static_pose, dtype=float)
         if q.shape != (len(model.coordinates),):
@@ -460,6 +466,22 @@ def place_markers(
     return document, MarkerPlacement(pose, q, t0, moved, removed)
 
 
+def static_pose_from_file(model: Model, path: str | os.PathLike[str]) -> np.ndarray:
+    """The first row of a motion file as a pose of `model` (n_coord,) [rad
+    or m]: an IK motion (columns named by coordinate) or OpenSim's static
+    pose states (``output_motion_file``: ``/jointset/<joint>/<coordinate>/value``
+    columns; speeds ignored), as :func:`~mrsolve.kinematics.motion.coordinate_values`
+    reads it (the file's ``inDegrees``; missing coordinates at their defaults)."""
+    table = read_table(path)
+    labels = list(table.labels)
+    keep = list(range(len(labels)))
+    if any(lab.startswith("/") for lab in labels):
+        keep = [k for k, lab in enumerate(labels) if lab.endswith("/value")]
+        labels = [labels[k].rsplit("/", 2)[-2] for k in keep]
+    table = replace(table, labels=tuple(labels), data=table.data[:, keep])
+    return coordinate_values(model, table)[0]
+
+
 def _fixed_markers(root: ET.Element) -> dict[str, bool]:
     out = {}
     for mk in root.findall("Model/MarkerSet/objects/Marker"):
@@ -473,7 +495,7 @@ def scale_model(
     model: str | os.PathLike[str] | None = None,
     progress: Progress | None = None,
     *,
-    static_pose: np.ndarray | None = None,
+    static_pose: np.ndarray | str | os.PathLike[str] | None = None,
 ) -> ScaleResult:
     """Run a ScaleTool setup (see the module docstring).
 
@@ -481,8 +503,9 @@ def scale_model(
         setup: The setup (object or file).
         model: The generic model file, instead of the setup's ``model_file``.
         progress: Called with one line of text per step.
-        static_pose: For marker placement: the static pose (n_coord,) of the
-            model [rad or m] instead of solving it.
+        static_pose: For marker placement: the static pose instead of
+            solving it, (n_coord,) [rad or m] or a motion file
+            (:func:`static_pose_from_file`).
 
     Returns:
         The :class:`ScaleResult`; nothing is written.
