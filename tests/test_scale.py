@@ -33,21 +33,17 @@ import pytest
 from mrsolve.kinematics.motion import coordinate_values
 from mrsolve.kinematics.muscle_paths import body_kinematics, path_geometry
 from mrsolve.kinematics.scale_setup import read_scale_setup
-from mrsolve.kinematics.scaling import marker_positions, scale_model, static_pose_from_file
+from mrsolve.kinematics.scaling import scale_model, static_pose_from_file
 from mrsolve.kinematics.skeleton import Skeleton
 from mrsolve.kinematics.storage import read_table
-from mrsolve.kinematics.trc import read_trc
 from mrsolve.models.model import MovingPathPoint
 from mrsolve.models.osim import parse_xml, read_osim
 from mrsolve.models.osim_writer import write_osim
-from shared_data import DATA, needs_data
+from scale_data import PLACEMENT, RAJ, SCALE_ONLY, SETUPS, STATIC_POSE, placement_objective
+from shared_data import needs_data
 
 pytestmark = needs_data
 
-RAJ = DATA / "rajagopal2016"
-SETUPS = RAJ / "setups"
-SCALE_ONLY = SETUPS / "scale_setup_walk_scaleOnly.xml"
-PLACEMENT = SETUPS / "scale_setup_walk.xml"
 
 # The issue's requirements (measured figures in the comments).
 FACTOR_TOL = 1e-6  # scale factors [-]; measured 2.2e-16
@@ -60,6 +56,8 @@ MARKER_TOL = 1e-4  # marker locations [m]; measured 1.1e-8 (OpenSim's pose, 8 de
 ROUNDING_TOL = 1e-12
 # The static pose OpenSim writes has 8 decimals [rad or m].
 POSE_DECIMALS_TOL = 1e-8
+# The objective (~1e-4 m^2) summed in another order [m^2].
+OBJECTIVE_ROUNDING = 1e-15
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +83,7 @@ def scaled_file(scaled, tmp_path_factory):
 @pytest.fixture(scope="module")
 def placed(scaled_file):
     """mrsolve's placement on mrsolve's scaled model, at OpenSim's pose."""
-    return scale_model(PLACEMENT, scaled_file, static_pose=RAJ / "scale_output_walk.mot")
+    return scale_model(PLACEMENT, scaled_file, static_pose=STATIC_POSE)
 
 
 def _by_name(items):
@@ -287,43 +285,28 @@ def test_placement_at_opensims_pose_matches_opensims_markers(placed, opensim_sub
 
 
 def test_static_pose_file_reads_as_opensim_wrote_it(opensim_scaled):
-    q = static_pose_from_file(opensim_scaled, RAJ / "scale_output_walk.mot")
+    q = static_pose_from_file(opensim_scaled, STATIC_POSE)
     names = opensim_scaled.coordinate_names
     assert abs(q[names.index("pelvis_ty")] - 0.98379542) < POSE_DECIMALS_TOL
     assert abs(q[names.index("knee_angle_r_beta")] - q[names.index("knee_angle_r")]) < 1e-15
-
-
-def _objective(model, q, trial, weights) -> float:
-    """The static pose's weighted marker error, computed here from the model's
-    markers: sum w |p - o|^2 / (2 sum w) [m^2]."""
-    keep = (trial.times >= 0.0) & (trial.times <= 0.1)
-    observed = trial.positions[keep].mean(axis=0)
-    p = marker_positions(model, q, set(weights))
-    total = sum(
-        w * np.sum((p[n] - observed[trial.names.index(n)]) ** 2) for n, w in weights.items()
-    )
-    return total / (2 * sum(weights.values()))
 
 
 def test_own_static_pose_is_a_better_optimum_than_opensims(opensim_scaled, opensim_subject):
     result = scale_model(PLACEMENT, RAJ / "scaled_only_walk.osim")
     pose = result.placement.pose
     assert pose.converged.all()
-    trial = read_trc(RAJ / "static_walk_2.trc")
-    tasks = read_scale_setup(PLACEMENT).placer.marker_tasks
-    weights = {t.name: t.weight for t in tasks if t.apply and t.name in pose.marker_names}
-    assert set(weights) == set(pose.marker_names)
-    model = opensim_scaled  # its markers where the pose was solved
-    ours = _objective(model, pose.q[0], trial, weights)
-    theirs = _objective(
-        model, static_pose_from_file(model, RAJ / "scale_output_walk.mot"), trial, weights
-    )
+    assert set(pose.marker_names) <= {
+        t.name for t in read_scale_setup(PLACEMENT).placer.marker_tasks
+    }
+    # opensim_scaled has the markers where the pose was solved.
+    ours = placement_objective(opensim_scaled, pose.q[0])
+    theirs = placement_objective(opensim_scaled, static_pose_from_file(opensim_scaled, STATIC_POSE))
     moved = _by_name(result.model.markers)
     far = max(np.linalg.norm(moved[m.name].location - m.location) for m in opensim_subject.markers)
     print(
         f"static pose objective {ours:.4e} m^2 (OpenSim's {theirs:.4e}); markers up to {far:.4f} m"
     )
-    assert abs(ours - pose.objective[0]) < 1e-15
+    assert abs(ours - pose.objective[0]) < OBJECTIVE_ROUNDING
     assert ours < 0.9 * theirs
 
 
