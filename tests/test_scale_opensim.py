@@ -26,15 +26,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ik_data import write_trc
-from mrsolve.kinematics.scaling import default_pose, marker_positions, scale_model
+from mrsolve.kinematics.scaling import scale_model
 from mrsolve.models.osim import read_osim
 from mrsolve.models.osim_writer import write_osim
-from scale_data import PLACEMENT, RAJ, SCALE_ONLY, STATIC_POSE, placement_objective
+from scale_data import (
+    PLACEMENT,
+    RAJ,
+    SCALE_ONLY,
+    STATIC_POSE,
+    placement_objective,
+    write_parts_setup,
+    write_parts_trial,
+)
 from shared_data import needs_data
 
 WORKER = Path(__file__).parent / "opensim_scale_worker.py"
-PARTS = Path(__file__).parent / "data" / "scale_parts.osim"
 SCALED = RAJ / "scaled_only_walk.osim"
 
 pytestmark = pytest.mark.skipif(
@@ -51,9 +57,6 @@ MARKER_TOL = 1e-4  # [m]
 ROUNDING_TOL = 1e-12
 # OpenSim's ScaleTool or one model inspection takes a few seconds.
 WORKER_TIMEOUT_S = 300
-# The synthetic subject: its markers are the model's at a pose, stretched
-# by this about the ground origin (so every measurement finds ~1.1).
-STRETCH = 1.1
 
 
 def _worker(tmp: Path, name: str, **spec) -> dict:
@@ -130,56 +133,9 @@ def test_opensim_opens_mrsolves_rajagopal_models(tmp_path):
         assert err["marker_location"] < MARKER_TOL and err["marker_ground"] < MARKER_TOL
 
 
-def _parts_setup(folder: Path, trc: Path) -> Path:
-    """A ScaleTool setup for scale_parts.osim: manual factors, then
-    measurements over them on the axes they name (base x y, the arm's y,
-    all of tag and slider, the follower's z), masses by volume, then to 9 kg."""
-    measurements = [
-        ("base_size", [("m_base", "m_tag"), ("m_frame", "m_tip")], [("base", "X Y")]),
-        ("arm_length", [("m_arm", "m_tip")], [("arm", "Y"), ("tag", "X Y Z")]),
-        ("slider_size", [("m_follow", "m_base")], [("slider", "X Y Z"), ("follower", "Z")]),
-    ]
-    manual = [("base", "1.1 0.9 1.2"), ("arm", "0.8 1.3 1.05"), ("follower", "0.9 1.0 1.1")]
-    m_xml = "".join(
-        f'<Measurement name="{name}"><apply>true</apply><MarkerPairSet><objects>'
-        + "".join(f"<MarkerPair><markers> {a} {b}</markers></MarkerPair>" for a, b in pairs)
-        + "</objects><groups /></MarkerPairSet><BodyScaleSet><objects>"
-        + "".join(f'<BodyScale name="{b}"><axes> {axes}</axes></BodyScale>' for b, axes in bodies)
-        + "</objects><groups /></BodyScaleSet></Measurement>"
-        for name, pairs, bodies in measurements
-    )
-    s_xml = "".join(
-        f"<Scale><scales> {f}</scales><segment>{b}</segment><apply>true</apply></Scale>"
-        for b, f in manual
-    )
-    path = folder / "parts_setup.xml"
-    path.write_text(
-        '<?xml version="1.0" encoding="UTF-8" ?>\n<OpenSimDocument Version="40000">\n'
-        '<ScaleTool name="parts_subject"><mass>9</mass>\n'
-        f"<GenericModelMaker><model_file>{PARTS}</model_file>"
-        "<marker_set_file>Unassigned</marker_set_file></GenericModelMaker>\n"
-        "<ModelScaler><apply>true</apply><scaling_order> manualScale measurements</scaling_order>"
-        f"<MeasurementSet><objects>{m_xml}</objects><groups /></MeasurementSet>"
-        f"<ScaleSet><objects>{s_xml}</objects><groups /></ScaleSet>"
-        f"<marker_file>{trc.name}</marker_file><time_range> 0 0.1</time_range>"
-        "<preserve_mass_distribution>false</preserve_mass_distribution>"
-        "<output_model_file>parts_scaled.osim</output_model_file></ModelScaler>\n"
-        "<MarkerPlacer><apply>false</apply></MarkerPlacer>\n"
-        "</ScaleTool>\n</OpenSimDocument>\n"
-    )
-    return path
-
-
 def test_scale_parts_match_opensims_scale_tool(tmp_path):
-    generic = read_osim(PARTS)
-    q = default_pose(generic)
-    q[generic.coordinate_names.index("elbow_angle")] = 0.7
-    p = marker_positions(generic, q)
-    names = [m.name for m in generic.markers]
-    times = np.arange(12) / 100.0
-    positions = np.array([[STRETCH * p[n] for n in names]] * times.size)
-    trc = write_trc(tmp_path / "parts_static.trc", times, names, positions)
-    setup = _parts_setup(tmp_path, trc)
+    write_parts_trial(tmp_path)
+    setup = write_parts_setup(tmp_path)
     done = _worker(tmp_path, "opensim", mode="scale", setup=str(setup))
     theirs_file = tmp_path / "opensim" / "parts_scaled.osim"
     assert theirs_file.is_file(), done
