@@ -18,6 +18,9 @@ Pinocchio.
   as OpenSim's InverseKinematicsTool (setups in
   :mod:`~mrsolve.kinematics.ik_setup`, files out in
   :mod:`~mrsolve.kinematics.ik_output`);
+- :mod:`~mrsolve.kinematics.scaling`: OpenSim's ScaleTool (scale factors
+  from marker distances and by hand, the scaled document, marker
+  placement), its setups in :mod:`~mrsolve.kinematics.scale_setup`;
 - :mod:`~mrsolve.kinematics.filtering`: OpenSim's ID coordinate filtering;
 - :mod:`~mrsolve.kinematics.storage`, :mod:`~mrsolve.kinematics.trc`,
   :mod:`~mrsolve.kinematics.external_loads`: the file formats;
@@ -38,6 +41,8 @@ from .pipeline import (
     inverse_dynamics_table,
     load_motion,
 )
+from .scale_setup import ScaleSetup, read_scale_setup
+from .scaling import ScaleResult, scale_model
 from .skeleton import Skeleton
 from .storage import Table, read_table, write_sto
 from .wrap_ellipsoid import wrap_ellipsoid, wrap_ellipsoid_batch
@@ -51,6 +56,8 @@ __all__ = [
     "Motion",
     "PathGeometry",
     "PathSwitch",
+    "ScaleResult",
+    "ScaleSetup",
     "SegmentWrap",
     "Skeleton",
     "Table",
@@ -68,7 +75,9 @@ __all__ = [
     "load_motion",
     "path_geometry",
     "path_points",
+    "scale_model",
     "read_ik_setup",
+    "read_scale_setup",
     "read_table",
     "torus_rows",
     "wrap_ellipsoid",

@@ -1,6 +1,10 @@
 """mrsolve.models: OpenSim models read without OpenSim, and their conversion.
 
 - :mod:`~mrsolve.models.osim`: `.osim` (OpenSim 3 and 4) -> :class:`Model`;
+- :mod:`~mrsolve.models.scale`: an OpenSim 4 document scaled as OpenSim's
+  ``Model::scale`` does; :mod:`~mrsolve.models.marker_set`: its markers
+  (marker set files, dropped and moved); :mod:`~mrsolve.models.osim_writer`:
+  the document written back;
 - :mod:`~mrsolve.models.urdf_reader`: a URDF robot -> :class:`Model`;
 - :mod:`~mrsolve.models.model`: the immutable model description;
 - :mod:`~mrsolve.models.functions`: OpenSim's Function types;
@@ -30,7 +34,9 @@ from .model import (
     WrapSphere,
     WrapTorus,
 )
-from .osim import read_osim
+from .osim import read_osim, read_osim_document
+from .osim_writer import write_osim
+from .scale import scale_document
 from .urdf_reader import read_urdf
 
 __all__ = [
@@ -56,5 +62,8 @@ __all__ = [
     "convert",
     "read_conversion",
     "read_osim",
+    "read_osim_document",
+    "scale_document",
+    "write_osim",
     "read_urdf",
 ]

@@ -3,7 +3,7 @@ flags every command has, and the checks of output paths made before any
 work.
 
 Each layer has a ``commands`` module with ``register(subparsers)`` adding
-its commands (models: convert; kinematics: geometry, id, fk; ocp: solve,
+its commands (models: convert; kinematics: geometry, id, fk, ik, scale; ocp: solve,
 static, run, verify; viz: view, plot); :mod:`mrsolve.viz.cli` assembles them
 into the ``mrsolve`` program and turns every
 :class:`~mrsolve.models.exceptions.MrsolveError` into one line and exit code

@@ -6,22 +6,28 @@ Bad input (a setup naming a missing body, markers a measurement needs that
 the model or the trial lacks, a static trial time range outside the file,
 malformed setups, marker sets and models): one line on stderr naming the
 file and what is wrong, exit code 2, and no output written (an earlier
-file of that name is left as it was).
+file of that name is left as it was). Seeded mutations of a setup end in
+one such error or in a whole model.
 """
 
 from __future__ import annotations
 
+import random
 import warnings
 
 import numpy as np
 import pytest
 from mrsolve.kinematics.scaling import scale_model
-from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.exceptions import DataFileError, MrsolveError
 from mrsolve.models.osim import read_osim
 from mrsolve.viz.cli import main
 from scale_data import PARTS, write_parts_setup, write_parts_trial
+from test_fuzz_parsers import _mutate
 
 OLD = "an earlier run's file\n"
+# Mutated setups (test_fuzz_parsers' mutations), seeded.
+FUZZ_SEED = 20261217
+FUZZ_CASES = 60
 
 
 @pytest.fixture()
@@ -234,3 +240,26 @@ def test_defaults_are_opensims(folder):
     generic = read_osim(PARTS)
     # preserve_mass_distribution without a subject mass: masses unchanged.
     assert [b.mass for b in result.model.bodies] == [b.mass for b in generic.bodies]
+
+
+def test_mutated_setups_end_in_one_clear_error_or_a_model(folder):
+    setup = write_parts_setup(folder)
+    text = setup.read_bytes()
+    rng = random.Random(FUZZ_SEED)
+    outcomes = {"refused": 0, "scaled": 0}
+    for _ in range(FUZZ_CASES):
+        kind, data = _mutate(text, rng)
+        setup.write_bytes(data)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                result = scale_model(setup)
+        except MrsolveError as e:
+            assert "\n" not in str(e), (kind, str(e))
+            outcomes["refused"] += 1
+            continue
+        masses = np.array([b.mass for b in result.model.bodies])
+        assert np.all(np.isfinite(masses)) and np.all(masses >= 0), kind
+        outcomes["scaled"] += 1
+    print(outcomes)
+    assert outcomes["refused"] and outcomes["scaled"]
