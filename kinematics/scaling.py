@@ -234,17 +234,13 @@ def measure(
     t0, t1 = scaler.time_range
     _check_range(where, markers, t0, t1)
     frames = _frame_range(markers, t0, t1)
-    q = default_pose(model)
     model_names = {m.name for m in model.markers}
-    out = []
-    for m in scaler.measurements:
-        if not m.apply:
-            continue
+    applied = [m for m in scaler.measurements if m.apply]
+    for m in applied:
         what = f"<Measurement name={m.name!r}>"
         if not m.pairs:
             raise DataFileError(where, f"{what} has no marker pairs; give at least one")
-        wanted = {n for pair in m.pairs for n in pair}
-        for n in sorted(wanted):
+        for n in sorted({n for pair in m.pairs for n in pair}):
             if n not in model_names:
                 raise DataFileError(
                     where, f"{what}: marker {n!r} is not on the model {model.source}"
@@ -253,7 +249,11 @@ def measure(
                 raise DataFileError(
                     where, f"{what}: marker {n!r} is not in the static trial {markers.source}"
                 )
-        positions = marker_positions(model, q, wanted)
+    wanted = {n for m in applied for pair in m.pairs for n in pair}
+    positions = marker_positions(model, default_pose(model), wanted)
+    out = []
+    for m in applied:
+        what = f"<Measurement name={m.name!r}>"
         pairs = []
         for a, b in m.pairs:
             pa, pb = markers.marker(a)[frames], markers.marker(b)[frames]
@@ -268,9 +268,10 @@ def measure(
             on_model = float(np.linalg.norm(positions[a] - positions[b]))
             if not on_model > 0:
                 raise DataFileError(where, f"{what}: markers {a!r} and {b!r} coincide on the model")
-            measured = float(np.linalg.norm(pb - pa, axis=1).mean())
+            # Summed in frame order, as OpenSim does.
+            measured = sum(np.linalg.norm(pb - pa, axis=1).tolist()) / len(frames)
             pairs.append(PairMeasure((a, b), on_model, measured))
-        factor = float(np.mean([p.experimental / p.model for p in pairs]))
+        factor = sum(p.experimental / p.model for p in pairs) / len(pairs)
         out.append(MeasuredScale(m.name, tuple(pairs), factor))
     return tuple(out)
 
