@@ -159,7 +159,7 @@ class ScaleResult:
     Attributes:
         document: The subject's model document (write it with
             :func:`~mrsolve.models.osim_writer.write_osim`).
-        model: That model.
+        model: That model (its ``source`` is the generic model's file).
         factors: (3,) scale factors by body (ground included), or None
             when the model was not scaled.
         measurements: The measurements used, in setup order.
@@ -513,8 +513,8 @@ def scale_model(
 
     Raises:
         DataFileError: A bad setup, marker set or static trial.
-        ModelFileError: A bad model, or one OpenSim 3 documents (scaling
-            edits OpenSim 4 documents).
+        ModelFileError: A bad model, or an OpenSim 3 document (scaling edits
+            OpenSim 4 documents).
     """
     setup = setup if isinstance(setup, ScaleSetup) else read_scale_setup(setup)
     where = setup.source or "scale setup"
