@@ -39,6 +39,7 @@ from mrsolve.kinematics.storage import read_table
 from mrsolve.models.model import MovingPathPoint
 from mrsolve.models.osim import parse_xml, read_osim
 from mrsolve.models.osim_writer import write_osim
+from mrsolve.viz.cli import main
 from scale_data import PLACEMENT, RAJ, SCALE_ONLY, SETUPS, STATIC_POSE, placement_objective
 from shared_data import needs_data
 
@@ -317,3 +318,20 @@ def test_placed_document_is_opensim_4(placed, tmp_path):
     markers = root.findall("Model/MarkerSet/objects/Marker")
     assert len(markers) == 41
     assert all(m.findtext("socket_parent_frame").startswith("/bodyset/") for m in markers)
+
+
+def test_the_command_places_markers_at_a_given_pose(scaled_file, placed, tmp_path, capsys):
+    out = tmp_path / "subject.osim"
+    args = ["--model", str(scaled_file), "--setup", str(PLACEMENT), "--out", str(out)]
+    assert main(["scale", *args, "--static-pose", str(STATIC_POSE)]) == 0
+    shown = capsys.readouterr().out
+    assert "markers: 28 moved, 90 dropped" in shown and "static pose:" not in shown
+    written = _by_name(read_osim(out).markers)
+    for m in placed.model.markers:
+        np.testing.assert_array_equal(written[m.name].location, m.location)
+
+
+def test_an_ik_motion_gives_a_static_pose(opensim_subject):
+    motion = read_table(RAJ / "ik_walk.mot")
+    q = static_pose_from_file(opensim_subject, RAJ / "ik_walk.mot")
+    np.testing.assert_array_equal(q, coordinate_values(opensim_subject, motion)[0])
