@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from mrsolve.models.commandline import DefaultsFormatter, UsageError, add_flags, output_folder
@@ -56,11 +57,16 @@ def _spec(a: argparse.Namespace):
         "tau_d": a.tau_d,
         "rigid_tendons": a.rigid_tendons,
         "ignore_unsupported": a.ignore_unsupported,
+        **_informed(a),
     }
     if getattr(a, "example", None):
         from .examples import example
 
-        return example(a.example).spec(**common)
+        ex = example(a.example)
+        # The example's own settings stand where the command line keeps
+        # the defaults.
+        keep = {k: v for k, v in common.items() if k not in ex.options or v != _DEFAULTS.get(k)}
+        return ex.spec(**keep)
     from .problem import ProblemSpec
 
     coords = tuple(c.strip() for c in a.coordinates.split(",") if c.strip())
@@ -74,6 +80,55 @@ def _spec(a: argparse.Namespace):
         id_file=a.id,
         **common,
     )
+
+
+def _pair_option(name: str, text: str) -> tuple[float, float]:
+    from mrsolve.models.exceptions import OptionError
+
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise OptionError(name, text, "MIN,MAX (two numbers)") from None
+    return lo, hi
+
+
+def _informed(a: argparse.Namespace) -> dict:
+    """The ProblemSpec fields of the EMG, ultrasound, estimation and cost
+    options (only those given a value other than the default)."""
+    from .parameters import parse_group
+    from .tracking import EMGSpec, FiberLengthSpec, read_emg_map
+
+    out = {
+        "effort_weight": a.effort_weight,
+        "activation_weight": a.activation_weight,
+        "averaged_cost": a.averaged_cost,
+    }
+    if (a.emg is None) != (a.emg_map is None):
+        raise UsageError("--emg and --emg-map go together (the EMG file and its channel map)")
+    if a.emg is not None:
+        out["emg"] = EMGSpec(
+            a.emg,
+            read_emg_map(a.emg_map),
+            mode=a.emg_mode,
+            bound=a.emg_bound,
+            scale=_pair_option("emg-scale", a.emg_scale),
+            weight=a.emg_weight,
+        )
+    if a.us is not None:
+        out["fiber_lengths"] = FiberLengthSpec(a.us, a.us_weight)
+    if a.estimate:
+        out["estimate"] = tuple(parse_group(text) for text in a.estimate)
+    return out
+
+
+#: The defaults of the problem options (an example's own settings replace
+#: those not given on the command line).
+_DEFAULTS = {
+    "effort_weight": 1.0,
+    "activation_weight": 0.0,
+    "averaged_cost": False,
+    "weight": 1000.0,
+}
 
 
 #: With --quiet, IPOPT's progress at most once in this many seconds [s].
@@ -122,7 +177,57 @@ def _solver_options(a: argparse.Namespace, **changes):
     )
 
 
+def _study(a: argparse.Namespace) -> int:
+    """An estimation example: estimate, validate, write the folder."""
+    from mrsolve.models.files import replace_folder
+
+    from .examples import STUDIES
+    from .output import check_output_folder, is_output_folder
+    from .study import run_study, study_files
+
+    started = time.perf_counter()
+    out = check_output_folder(output_folder(a.out, Path("out") / a.example))
+    study = STUDIES[a.example]()
+    if a.formulation is not None:
+        study = replace(study, formulation=a.formulation)
+    study = replace(study, guess=a.guess)
+    options = _solver_options(a, verbose=False, infeasible=a.infeasible)
+
+    def progress(line: str) -> None:
+        if not a.quiet:
+            print(f"[{time.perf_counter() - started:6.1f} s] {line}", flush=True)
+
+    result = run_study(study, options, progress)
+    written = replace_folder(out, study_files(out, result), is_output_folder)
+    if not a.quiet:
+        for p in written:
+            print(f"wrote {p}")
+    for row in result.parameters():
+        print(
+            f"  {row['muscle']:12s} {row['parameter']:5s} {row['generic']:.5g} -> "
+            f"{row['estimated']:.5g} (x {row['factor']:.4f})"
+        )
+    for name, v in result.validation_record().items():
+        print(
+            f"  held-out {name}: fiber length RMS {v['fiber_length_rms_generic']:.2f} mm "
+            f"generic, {v['fiber_length_rms_estimated']:.2f} mm estimated"
+        )
+    est = result.estimate
+    print(
+        f"estimation from {len(study.trials)} trials: {est.status} in {est.iterations} "
+        f"iterations, build {est.build_seconds:.2f} s, solve {est.solve_seconds:.2f} s "
+        f"(total {time.perf_counter() - started:.2f} s); results in {out}"
+    )
+    a.result_folder = out
+    converged = est.converged and all(v["converged"] for v in result.validation_record().values())
+    return 0 if converged else 1
+
+
 def _solve(a: argparse.Namespace) -> int:
+    from .examples import STUDIES
+
+    if getattr(a, "example", None) in STUDIES:
+        return _study(a)
     from .output import check_output_folder, write_solution
     from .problem import build_problem
     from .solver import solve
@@ -132,6 +237,10 @@ def _solve(a: argparse.Namespace) -> int:
     out = output_folder(a.out, Path("out") / (getattr(a, "example", None) or "solve"))
     check_output_folder(out)
     spec = _spec(a)
+    if a.formulation is None:
+        from .examples import example
+
+        a.formulation = example(a.example).formulation if a.example else 3
     tr = make(a.transcription, a.intervals, a.degree)
     options = _solver_options(
         a,
@@ -142,10 +251,28 @@ def _solve(a: argparse.Namespace) -> int:
     )
     problem = build_problem(spec)
     _describe(problem, a.quiet)
+    extra, subfolders = {}, {}
+    if problem.emg is not None and (a.compare or a.example):
+        # The same problem without its EMG, to show what the EMG changed.
+        if not a.quiet:
+            print("solving without the EMG first (for the comparison)", flush=True)
+        baseline = solve(
+            build_problem(spec.with_(emg=None)),
+            formulation=a.formulation,
+            transcription=tr,
+            guess=a.guess,
+            options=options,
+        )
+        subfolders[WITHOUT_EMG] = baseline
     sol = solve(
         problem, formulation=a.formulation, transcription=tr, guess=a.guess, options=options
     )
-    written = write_solution(out, sol)
+    if subfolders and sol.converged and subfolders[WITHOUT_EMG].converged:
+        from .tracking import emg_comparison
+
+        extra["emg_comparison"] = emg_comparison(sol, subfolders[WITHOUT_EMG])
+        _print_comparison(extra["emg_comparison"])
+    written = write_solution(out, sol, extra, subfolders)
     for p in written if not a.quiet else ():
         print(f"wrote {p}")
     if not sol.converged:
@@ -165,6 +292,22 @@ def _solve(a: argparse.Namespace) -> int:
     return 0 if sol.converged else 1
 
 
+#: Subfolder of an EMG-informed solve's folder with the solution without EMG.
+WITHOUT_EMG = "without_emg"
+
+
+def _print_comparison(c: dict) -> None:
+    def reserves(d):
+        return ", ".join(f"{k} {v:.3g}" for k, v in d.items())
+
+    print(
+        f"EMG vs excitations: mean correlation {c['mean_correlation_without_emg']:.3f} without "
+        f"EMG, {c['mean_correlation_with_emg']:.3f} with; mean RMS "
+        f"{c['mean_rms_without_emg']:.3f} -> {c['mean_rms_with_emg']:.3f}; RMS reserves "
+        f"[N m] {reserves(c['reserve_rms_without_emg'])} -> {reserves(c['reserve_rms_with_emg'])}"
+    )
+
+
 def _static(a: argparse.Namespace) -> int:
     from .output import check_output_folder, write_static
     from .problem import build_problem
@@ -173,7 +316,12 @@ def _static(a: argparse.Namespace) -> int:
     started = time.perf_counter()
     name = (getattr(a, "example", None) or "static") + "_static"
     out = check_output_folder(output_folder(a.out, Path("out") / name))
-    problem = build_problem(_spec(a))
+    spec = _spec(a)
+    if spec.informed:
+        raise UsageError(
+            "static optimization takes no --emg, --us or --estimate (use mrsolve solve)"
+        )
+    problem = build_problem(spec)
     _describe(problem, a.quiet)
     times = problem.data.times
     keep = (times >= problem.t0 - 1e-9) & (times <= problem.t1 + 1e-9)
@@ -288,9 +436,11 @@ def _verify(a: argparse.Namespace) -> int:
 
 def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
     if example:
-        from .examples import EXAMPLES
+        from .examples import EXAMPLES, STUDIES
 
-        p.add_argument("--example", required=True, help=f"one of {', '.join(EXAMPLES)}")
+        p.add_argument(
+            "--example", required=True, help=f"one of {', '.join([*EXAMPLES, *STUDIES])}"
+        )
     else:
         p.add_argument("--model", required=True, help="OpenSim model (.osim)")
         p.add_argument("--ik", required=True, help="inverse kinematics motion (.mot/.sto)")
@@ -342,6 +492,7 @@ def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
         help="which muscles have a rigid tendon: those whose model says "
         "ignore_tendon_compliance (default), all, none",
     )
+    _informed_args(p)
     p.add_argument("--out", help="output folder (default: out/EXAMPLE, out/solve or out/static)")
     p.add_argument(
         "--quiet",
@@ -354,9 +505,61 @@ def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
     p.add_argument("--max-iterations", type=int, default=2000, help="IPOPT iterations")
 
 
+def _informed_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("EMG, ultrasound and parameter estimation")
+    g.add_argument("--emg", metavar="EMG.mot", help="processed EMG envelopes (.mot/.sto)")
+    g.add_argument(
+        "--emg-map",
+        metavar="MAP",
+        help="channel -> muscles, one 'CHANNEL = muscle[, copy...]' line each",
+    )
+    g.add_argument(
+        "--emg-mode",
+        default="track",
+        choices=("track", "bound", "driven"),
+        help="track: weighted (excitation - scaled EMG)^2 in the cost; bound: activation "
+        "within +-EMG-BOUND of the scaled EMG; driven: bound with 0",
+    )
+    g.add_argument("--emg-bound", type=float, default=0.1, help="the band's half-width [-]")
+    g.add_argument(
+        "--emg-scale", default="0.01,5", metavar="MIN,MAX", help="each channel's scale factor"
+    )
+    g.add_argument("--emg-weight", type=float, default=1.0, help="weight of EMG tracking")
+    g.add_argument("--us", metavar="US.mot", help="measured fiber lengths [mm], columns = muscles")
+    g.add_argument("--us-weight", type=float, default=1.0, help="weight of fiber length tracking")
+    g.add_argument(
+        "--estimate",
+        action="append",
+        default=[],
+        metavar="P:MUSCLES[=MIN,MAX]",
+        help="estimate a scale factor of parameter P (l_M0, l_Ts or kT) shared by the "
+        "comma-separated muscles, within MIN,MAX (default 0.5,1.5); repeatable, e.g. "
+        "--estimate kT:med_gas_l,lat_gas_l=0.2,1.2",
+    )
+    g.add_argument("--effort-weight", type=float, default=1.0, help="weight of squared excitations")
+    g.add_argument(
+        "--activation-weight", type=float, default=0.0, help="weight of squared activations"
+    )
+    g.add_argument(
+        "--averaged-cost",
+        action="store_true",
+        help="each cost term divided by its number of entries and by the window's duration "
+        "(the MuscleRedundancySolver's weights then mean the same)",
+    )
+
+
 def _solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--formulation", type=int, default=3, choices=(1, 2, 3, 4), help=FORMULATION_HELP
+        "--formulation",
+        type=int,
+        choices=(1, 2, 3, 4),
+        help=FORMULATION_HELP + " (default: 3, or the example's)",
+    )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="with --emg: also solve without the EMG (in the folder's without_emg/) and "
+        "report how correlation, RMS and reserves change (examples with EMG always do)",
     )
     p.add_argument(
         "--guess",

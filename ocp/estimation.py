@@ -30,7 +30,7 @@ from .formulations import Formulation, theta_stack
 from .formulations import formulation as formulation_by_number
 from .guess import GUESSES, initial_guess
 from .nlp import Transcribed, transcribe
-from .parameters import scaled_parameters
+from .parameters import parameter_table
 from .problem import MuscleRedundancyProblem
 from .solution import Solution
 from .solver import Solver, SolverOptions
@@ -180,37 +180,6 @@ class Estimate:
         """Each estimated muscle parameter: muscle, parameter, generic and
         estimated value (m for lengths, - for kT), factor."""
         return parameter_table(self.problem, self.factors)
-
-
-def parameter_table(problem: MuscleRedundancyProblem, factors: np.ndarray) -> list[dict]:
-    """Rows (muscle, parameter, generic, estimated, factor) of the groups of
-    `problem` with their `factors`."""
-    generic = problem.muscles
-    estimated = scaled_parameters(generic, problem.estimate, np.asarray(factors, dtype=float))
-    rows = []
-    for group, factor in zip(problem.estimate, factors, strict=True):
-        for name in group.muscles:
-            i = generic.index(name)
-            if group.parameter == "kT":
-                before, after = _kT(generic, i), _kT(estimated, i)
-            else:
-                before = float(getattr(generic, group.parameter)[i])
-                after = float(getattr(estimated, group.parameter)[i])
-            rows.append(
-                {
-                    "muscle": name,
-                    "parameter": group.parameter,
-                    "generic": before,
-                    "estimated": after,
-                    "factor": float(factor),
-                }
-            )
-    return rows
-
-
-def _kT(params, i: int) -> float:
-    k = params.curves.kT
-    return float(k[i] if np.ndim(k) else k)
 
 
 def _check_trials(problems) -> None:

@@ -52,8 +52,10 @@ __all__ = [
     "problem_record",
     "solution_tables",
     "solution_summary",
+    "informed_record",
     "static_tables",
     "static_summary",
+    "solution_files",
     "write_solution",
     "write_static",
     "add_files",
@@ -176,7 +178,34 @@ def solution_summary(sol: Solution) -> dict:
         "rigid_tendon_muscles": [
             sol.problem.muscles.names[i] for i in np.flatnonzero(sol.problem.muscles.rigid_tendon)
         ],
+        **informed_record(sol),
     }
+
+
+def informed_record(sol: Solution) -> dict:
+    """What a summary records of the measured data and estimated
+    parameters of a solution's problem (nothing for the paper's problem):
+    ``emg`` (mode, each channel's scale factor, each muscle's agreement),
+    ``fiber_lengths`` (each measured muscle's RMS and largest difference
+    [mm]) and ``parameters`` (muscle, parameter, generic, estimated,
+    factor)."""
+    from .parameters import parameter_table
+    from .tracking import emg_agreement, fiber_length_agreement
+
+    p, out = sol.problem, {}
+    if sol.times.size == 0:
+        return out
+    if p.emg is not None:
+        out["emg"] = {
+            "mode": p.emg.spec.mode,
+            "scales": dict(zip(p.emg.channels, sol.emg_scales.tolist(), strict=True)),
+            "muscles": emg_agreement(sol),
+        }
+    if p.fiber_lengths is not None:
+        out["fiber_lengths"] = fiber_length_agreement(sol)
+    if p.estimate:
+        out["parameters"] = parameter_table(p, sol.factors)
+    return out
 
 
 def static_summary(so: StaticSolution, problem: MuscleRedundancyProblem) -> dict:
@@ -221,17 +250,34 @@ def check_output_folder(folder: str | Path) -> Path:
     return out
 
 
-def write_solution(folder: str | Path, sol: Solution, extra: dict | None = None) -> list[Path]:
-    """Write a solution's tables and ``summary.json`` (with `extra` entries)
-    as the whole content of `folder`; a solve that did not converge writes
-    its iterate under ``failed_iterate/`` and its diagnosis in the summary."""
-    out = Path(folder)
+def solution_files(folder: Path, sol: Solution, extra: dict | None = None) -> dict[str, str]:
+    """The files (name -> text) of a solution's folder: its tables and
+    ``summary.json`` (with `extra` entries); a solve that did not converge
+    has its iterate under ``failed_iterate/`` and its diagnosis in the
+    summary."""
     summary = {**solution_summary(sol), **(extra or {})}
     tables = solution_tables(sol)
     if not sol.converged:
         summary["diagnosis"] = sol.diagnosis.to_json()
         tables = {f"{FAILED_ITERATE}/{name}": t for name, t in tables.items()}
-    return replace_folder(out, _files(out, tables, summary), is_output_folder)
+    return _files(folder, tables, summary)
+
+
+def write_solution(
+    folder: str | Path,
+    sol: Solution,
+    extra: dict | None = None,
+    subfolders: Mapping[str, Solution] | None = None,
+) -> list[Path]:
+    """Write a solution (:func:`solution_files`) as the whole content of
+    `folder`, with other solutions (e.g. the same problem without its EMG)
+    in `subfolders` (name -> solution)."""
+    out = Path(folder)
+    files = solution_files(out, sol, extra)
+    for name, other in (subfolders or {}).items():
+        for key, text in solution_files(out / name, other).items():
+            files[f"{name}/{key}"] = text
+    return replace_folder(out, files, is_output_folder)
 
 
 def write_static(

@@ -20,7 +20,15 @@ from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import MuscleParameters
 from mrsolve.muscles.parameters import SCALED
 
-__all__ = ["PARAMETERS", "ParameterGroup", "parse_group", "factor_columns", "scaled_parameters"]
+__all__ = [
+    "PARAMETERS",
+    "ParameterGroup",
+    "parse_group",
+    "check_groups",
+    "factor_columns",
+    "scaled_parameters",
+    "parameter_table",
+]
 
 #: Estimable parameters, with what they are called on the command line.
 PARAMETERS = {
@@ -38,7 +46,8 @@ class ParameterGroup:
     Attributes:
         parameter: ``l_M0``, ``l_Ts`` or ``kT``.
         muscles: The muscles that share the factor.
-        bounds: (min, max) of the factor [-].
+        bounds: (min, max) of the factor [-]; min = max fixes it (e.g. to
+            solve with parameters estimated before).
     """
 
     parameter: str
@@ -58,11 +67,9 @@ class ParameterGroup:
             lo, hi = (float(v) for v in self.bounds)
         except (TypeError, ValueError):
             raise OptionError("estimate bounds", self.bounds, "(min, max)") from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= 1 <= hi):
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
             raise OptionError(
-                f"estimate {name} bounds",
-                self.bounds,
-                "0 < min <= 1 <= max (factors of the model's)",
+                f"estimate {name} bounds", self.bounds, "factors 0 < min <= max (min = max: fixed)"
             )
         object.__setattr__(self, "bounds", (lo, hi))
 
@@ -156,3 +163,34 @@ def scaled_parameters(params: MuscleParameters, groups, factors) -> MuscleParame
     if not groups:
         return params
     return params.scaled(**factor_columns(groups, tuple(params.names), factors))
+
+
+def parameter_table(problem, factors: np.ndarray) -> list[dict]:
+    """Rows (muscle, parameter, generic, estimated, factor) of the groups of
+    `problem` with their `factors`."""
+    generic = problem.muscles
+    estimated = scaled_parameters(generic, problem.estimate, np.asarray(factors, dtype=float))
+    rows = []
+    for group, factor in zip(problem.estimate, factors, strict=True):
+        for name in group.muscles:
+            i = generic.index(name)
+            if group.parameter == "kT":
+                before, after = _kT(generic, i), _kT(estimated, i)
+            else:
+                before = float(getattr(generic, group.parameter)[i])
+                after = float(getattr(estimated, group.parameter)[i])
+            rows.append(
+                {
+                    "muscle": name,
+                    "parameter": group.parameter,
+                    "generic": before,
+                    "estimated": after,
+                    "factor": float(factor),
+                }
+            )
+    return rows
+
+
+def _kT(params, i: int) -> float:
+    k = params.curves.kT
+    return float(k[i] if np.ndim(k) else k)

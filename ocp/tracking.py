@@ -362,3 +362,95 @@ def load_fiber_lengths(
         table.times,
         table.data[:, order] * 1e-3,
     )
+
+
+def emg_agreement(sol, emg: EMGData | None = None, scales: np.ndarray | None = None) -> list[dict]:
+    """How a solution's excitations agree with EMG, per EMG muscle, over the
+    reported window's mesh points: Pearson correlation [-] and RMS of
+    excitation minus scaled EMG [-].
+
+    Args:
+        sol: A :class:`~mrsolve.ocp.solution.Solution`.
+        emg: The EMG (default: the solution's problem's).
+        scales: Each channel's scale factor (default: the solution's; give
+            an EMG-informed solution's to compare a solution without EMG on
+            the same terms).
+    """
+    emg = emg if emg is not None else sol.problem.emg
+    scales = sol.emg_scales if scales is None else np.asarray(scales, dtype=float)
+    envelope = emg.sample(sol.times)
+    names = sol.problem.muscles.names
+    rows = []
+    for muscle, channel in zip(emg.muscles, emg.channel_of, strict=True):
+        e = sol.excitations[:, muscle]
+        x = envelope[:, channel]
+        r = float(np.corrcoef(e, x)[0, 1]) if e.std() > 0 and x.std() > 0 else float("nan")
+        rows.append(
+            {
+                "muscle": names[muscle],
+                "channel": emg.channels[channel],
+                "scale": float(scales[channel]),
+                "correlation": r,
+                "rms": float(np.sqrt(np.mean((e - scales[channel] * x) ** 2))),
+            }
+        )
+    return rows
+
+
+def fiber_length_agreement(sol, measured: FiberLengthData | None = None) -> list[dict]:
+    """RMS and largest difference [mm] between a solution's fiber lengths
+    and measured ones, per measured muscle, over the reported window's mesh
+    points (`measured` default: the solution's problem's)."""
+    measured = measured if measured is not None else sol.problem.fiber_lengths
+    values = measured.sample(sol.times)
+    rows = []
+    for k, muscle in enumerate(measured.muscles):
+        d = (sol.fiber_lengths[:, muscle] - values[:, k]) * 1e3
+        rows.append(
+            {
+                "muscle": sol.problem.muscles.names[muscle],
+                "rms_mm": float(np.sqrt(np.mean(d**2))),
+                "max_mm": float(np.abs(d).max()),
+            }
+        )
+    return rows
+
+
+def emg_comparison(informed, baseline) -> dict:
+    """How EMG changed a solution: each EMG muscle's correlation and RMS
+    between excitations and EMG in the solution without EMG (`baseline`,
+    with the informed solution's scale factors) and with it (`informed`),
+    their means, and each coordinate's RMS reserve [N m] in both."""
+    emg = informed.problem.emg
+    scales = informed.emg_scales
+    before = emg_agreement(baseline, emg, scales)
+    after = emg_agreement(informed, emg, scales)
+    muscles = [
+        {
+            "muscle": a["muscle"],
+            "channel": a["channel"],
+            "scale": a["scale"],
+            "correlation_without_emg": b["correlation"],
+            "correlation_with_emg": a["correlation"],
+            "rms_without_emg": b["rms"],
+            "rms_with_emg": a["rms"],
+        }
+        for a, b in zip(after, before, strict=True)
+    ]
+
+    def mean(key):
+        return float(np.nanmean([m[key] for m in muscles]))
+
+    def reserves(sol):
+        rms = np.sqrt(np.mean(sol.reserves**2, axis=0))
+        return dict(zip(sol.problem.coordinates, rms.tolist(), strict=True))
+
+    return {
+        "muscles": muscles,
+        "mean_correlation_without_emg": mean("correlation_without_emg"),
+        "mean_correlation_with_emg": mean("correlation_with_emg"),
+        "mean_rms_without_emg": mean("rms_without_emg"),
+        "mean_rms_with_emg": mean("rms_with_emg"),
+        "reserve_rms_without_emg": reserves(baseline),
+        "reserve_rms_with_emg": reserves(informed),
+    }
