@@ -36,11 +36,19 @@ from .solution import Solution
 from .solver import Solver, SolverOptions
 from .transcription import make
 
-__all__ = ["Joint", "Estimate", "estimate", "MESH_RATE"]
+__all__ = ["Joint", "Estimate", "estimate", "mesh_intervals", "MESH_RATE"]
 
-#: Mesh intervals per second of each trial's solved window (the
-#: MuscleRedundancySolver's 100 mesh points per second) [1/s].
-MESH_RATE = 100.0
+#: Mesh intervals per second of each trial's solved window [1/s]: with
+#: Radau collocation of degree 3, 150 collocation points per second (the
+#: MuscleRedundancySolver's trapezoidal mesh has 100 points per second).
+#: On us_tracking the factors move by less than 0.1 % from 34 to 100
+#: intervals per second (benchmarks/estimation.md).
+MESH_RATE = 50.0
+
+
+def mesh_intervals(problem: MuscleRedundancyProblem) -> int:
+    """:data:`MESH_RATE` intervals per second of the problem's solved window."""
+    return max(1, round(MESH_RATE * (problem.solve_t1 - problem.solve_t0)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,7 +243,7 @@ def estimate(
         for f in feasibility.findings:
             what = "widened" if feasibility.mode == "relax" else "muscle left out"
             warnings.warn(f"{f.describe()}; {what}", stacklevel=2)
-        n = intervals or max(1, round(MESH_RATE * (p.solve_t1 - p.solve_t0)))
+        n = intervals or mesh_intervals(p)
         trials.append(transcribe(p, form, make(transcription, n, degree), theta=theta))
         feasibilities.append(feasibility)
     joint = Joint(tuple(trials), theta)

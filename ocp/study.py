@@ -29,7 +29,7 @@ from mrsolve.models.osim import parse_xml
 from mrsolve.models.osim_writer import document_text, set_muscle_properties
 from mrsolve.muscles.curves import tendon_force_length_inverse
 
-from .estimation import Estimate, estimate
+from .estimation import Estimate, estimate, mesh_intervals
 from .parameters import ParameterGroup
 from .problem import ProblemSpec, build_problem
 from .solution import Solution
@@ -147,7 +147,13 @@ def run_study(
         for label, groups in (("generic", ()), ("estimated", fixed)):
             base = replace(spec, fiber_lengths=None, emg=None, estimate=groups)
             problem = build_problem(base)
-            sol = solve(problem, formulation=study.formulation, guess=study.guess, options=options)
+            sol = solve(
+                problem,
+                formulation=study.formulation,
+                intervals=mesh_intervals(problem),
+                guess=study.guess,
+                options=options,
+            )
             solutions.append(sol)
             progress(
                 f"validation {name}, {label} parameters: {sol.status} in {sol.iterations} "
