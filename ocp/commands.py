@@ -42,10 +42,14 @@ def _bounds(a: argparse.Namespace):
     return Bounds(**changes)
 
 
-def _spec(a: argparse.Namespace):
-    """The problem spec of the solve/static/run arguments."""
+def _coordinates(a: argparse.Namespace) -> tuple[str, ...] | None:
+    text = getattr(a, "coordinates", None)
+    return tuple(c.strip() for c in text.split(",") if c.strip()) if text else None
 
-    common = {
+
+def _spec_fields(a: argparse.Namespace) -> dict:
+    """The ProblemSpec fields every problem command's options give."""
+    return {
         "muscles": tuple(m.strip() for m in (a.muscles or "").split(",") if m.strip()) or None,
         "cutoff_hz": a.cutoff,
         "curves": a.curves,
@@ -59,6 +63,11 @@ def _spec(a: argparse.Namespace):
         "ignore_unsupported": a.ignore_unsupported,
         **_informed(a),
     }
+
+
+def _spec(a: argparse.Namespace):
+    """The problem spec of the solve/static/run arguments."""
+    common = _spec_fields(a)
     if getattr(a, "example", None):
         from .examples import example
 
@@ -223,9 +232,54 @@ def _study(a: argparse.Namespace) -> int:
     return 0 if converged else 1
 
 
-def _solve(a: argparse.Namespace) -> int:
-    from .examples import STUDIES
+def _from_markers(a: argparse.Namespace, trial) -> int:
+    """Scale, IK, ID and solve (:mod:`mrsolve.ocp.from_markers`)."""
+    from .from_markers import run_from_markers
+    from .output import check_output_folder
+    from .transcription import make
 
+    started = time.perf_counter()
+    name = (a.example or "from_markers") + ("_from_markers" if a.example else "")
+    out = check_output_folder(output_folder(a.out, Path("out") / name))
+    spec = _spec_fields(a)
+    spec.pop("cutoff_hz")  # the trial's, for inverse dynamics and the problem alike
+    options = _solver_options(
+        a,
+        verbose=False,
+        decompose=not a.whole,
+        infeasible=a.infeasible,
+        progress=_QuietProgress(),
+    )
+    say = (lambda line: None) if a.quiet else (lambda line: print(line, flush=True))
+    result = run_from_markers(
+        trial,
+        out,
+        spec=spec,
+        solve_options={
+            "formulation": a.formulation or 3,
+            "transcription": make(a.transcription, a.intervals, a.degree),
+            "guess": a.guess,
+        },
+        options=options,
+        say=say,
+    )
+    sol = result.solution
+    times = ", ".join(f"{s['stage']} {s['seconds']:.1f} s" for s in result.stages)
+    print(
+        f"from markers: {sol.status} in {sol.iterations} iterations, objective "
+        f"{sol.objective:.6g}, max |reserve| {abs(sol.reserves).max():.3g} N m; {times} "
+        f"(total {time.perf_counter() - started:.1f} s); results in {out}"
+    )
+    a.result_folder = out / "solve"
+    return 0 if sol.converged else 1
+
+
+def _solve(a: argparse.Namespace) -> int:
+    from .examples import STUDIES, example
+
+    if getattr(a, "from_markers", False):
+        trial = replace(example(a.example).marker_trial(), cutoff_hz=a.cutoff)
+        return _from_markers(a, trial)
     if getattr(a, "example", None) in STUDIES:
         return _study(a)
     from .output import check_output_folder, write_solution
@@ -434,8 +488,43 @@ def _verify(a: argparse.Namespace) -> int:
     return 0 if report.passed else 1
 
 
-def _problem_args(p: argparse.ArgumentParser, example: bool) -> None:
-    if example:
+def _from_markers_files(a: argparse.Namespace) -> int:
+    from .from_markers import MarkerTrial
+
+    trial = MarkerTrial(
+        scale_setups=tuple(a.scale_setup),
+        markers=a.markers,
+        ik_setup=a.ik_setup,
+        loads=a.loads,
+        coordinates=_coordinates(a),
+        t0=a.t0,
+        t1=a.t1,
+        model=a.model,
+        cutoff_hz=a.cutoff,
+    )
+    return _from_markers(a, trial)
+
+
+def _problem_args(p: argparse.ArgumentParser, example: bool | str) -> None:
+    if example == "markers":
+        p.add_argument(
+            "--scale-setup",
+            action="append",
+            required=True,
+            metavar="SETUP.xml",
+            help="an OpenSim ScaleTool setup; repeat to apply several in order (e.g. scaling, "
+            "then marker placement), each to the model the one before wrote",
+        )
+        p.add_argument("--model", help="generic model (.osim; default: the first setup's)")
+        p.add_argument("--markers", required=True, help="the trial's marker trajectories (.trc)")
+        p.add_argument("--ik-setup", help="OpenSim IK setup (.xml): marker weights, tasks")
+        p.add_argument("--loads", help="ExternalLoads (.xml) for inverse dynamics")
+        p.add_argument("--t0", type=float, help="start of the reported window [s]")
+        p.add_argument("--t1", type=float, help="end of the reported window [s]")
+        p.add_argument(
+            "--coordinates", required=True, help="comma-separated coordinates to balance"
+        )
+    elif example:
         from .examples import EXAMPLES, STUDIES
 
         p.add_argument(
@@ -614,8 +703,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _problem_args(p, example=True)
     _solver_args(p)
+    p.add_argument(
+        "--from-markers",
+        action="store_true",
+        help="start from the example's raw motion capture: scale, inverse kinematics, "
+        "inverse dynamics, then solve (rajagopal2016)",
+    )
     add_flags(p)
     p.set_defaults(run=_solve)
+
+    p = sub.add_parser(
+        "from-markers",
+        help="scale, inverse kinematics, inverse dynamics and solve, from raw motion capture",
+        description="From your motion capture to muscle forces, no OpenSim needed: each "
+        "ScaleTool setup in turn, inverse kinematics of the trial, inverse dynamics with "
+        "its loads, the muscle redundancy problem; each stage's output in its own folder "
+        "(scale/, ik/, id/, solve/) and summary.json with each stage's time.",
+        formatter_class=defaults,
+    )
+    _problem_args(p, example="markers")
+    _solver_args(p)
+    add_flags(p)
+    p.set_defaults(run=_from_markers_files, example=None)
 
     p = sub.add_parser(
         "verify",

@@ -12,6 +12,7 @@ from pathlib import Path
 from mrsolve.models.exceptions import OptionError
 from mrsolve.models.paths import data_dir
 
+from .from_markers import MarkerTrial
 from .parameters import ParameterGroup
 from .problem import ProblemSpec
 from .study import Study
@@ -41,6 +42,9 @@ class Example:
             other fields).
         options: Other ProblemSpec fields of the example.
         formulation: The formulation it is solved with.
+        scale_setups, markers, ik_setup: The raw motion capture in the
+            folder (ScaleTool setups, the trial's .trc, its IK setup), for
+            ``--from-markers`` (:mod:`mrsolve.ocp.from_markers`).
     """
 
     name: str
@@ -57,6 +61,9 @@ class Example:
     emg_options: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
     formulation: int = 3
+    scale_setups: tuple[str, ...] = ()
+    markers: str | None = None
+    ik_setup: str | None = None
 
     def path(self, which: str) -> Path | None:
         name = getattr(self, which)
@@ -77,6 +84,27 @@ class Example:
         if self.emg is not None:
             fields["emg"] = EMGSpec(str(self.path("emg")), self.emg_map, **self.emg_options)
         return ProblemSpec(**(fields | changes))
+
+    def marker_trial(self, coordinates: tuple[str, ...] | None = None) -> MarkerTrial:
+        """The example from its raw motion capture (OptionError if it has
+        none)."""
+        if self.markers is None:
+            with_markers = [n for n, e in EXAMPLES.items() if e.markers is not None]
+            raise OptionError(
+                "from-markers",
+                self.name,
+                f"an example with motion capture: {', '.join(with_markers)}",
+            )
+        folder = data_dir() / self.folder
+        return MarkerTrial(
+            scale_setups=tuple(str(folder / s) for s in self.scale_setups),
+            markers=str(folder / self.markers),
+            ik_setup=None if self.ik_setup is None else str(folder / self.ik_setup),
+            loads=None if self.loads is None else str(folder / self.loads),
+            coordinates=coordinates or self.coordinates,
+            t0=self.t0,
+            t1=self.t1,
+        )
 
 
 #: emg_walking's left channels and the muscles the MuscleRedundancySolver
@@ -132,6 +160,11 @@ EXAMPLES: dict[str, Example] = {
         0.268,
         1.412,
         RIGHT_LEG,
+        # OpenSim's pipeline: scaling on static_walk_1, marker placement on
+        # static_walk_2, IK of the walking trial.
+        scale_setups=("setups/scale_setup_walk_scaleOnly.xml", "setups/scale_setup_walk.xml"),
+        markers="motion_capture_walk.trc",
+        ik_setup="setups/ik_setup_walk.xml",
     ),
     # Both legs at once: solved as two independent blocks.
     "rajagopal2016_both_legs": Example(
