@@ -187,16 +187,91 @@ def _solver_options(a: argparse.Namespace, **changes):
 
 
 def _study(a: argparse.Namespace) -> int:
-    """An estimation example: estimate, validate, write the folder."""
+    """An estimation example."""
+    from .examples import STUDIES
+
+    return _run_study(a, STUDIES[a.example](), Path("out") / a.example)
+
+
+#: Keys of an ``mrsolve estimate --trial`` value.
+TRIAL_KEYS = ("ik", "id", "loads", "us", "emg", "t0", "t1", "name")
+
+
+def _trial(a: argparse.Namespace, text: str, number: int, what: str):
+    """(name, ProblemSpec) of one --trial/--validate value."""
+    from mrsolve.models.exceptions import OptionError
+
+    from .problem import ProblemSpec
+    from .tracking import EMGSpec, FiberLengthSpec, read_emg_map
+
+    given = {}
+    for item in text.split(","):
+        key, sep, value = (x.strip() for x in item.partition("="))
+        if not sep or key not in TRIAL_KEYS or not value:
+            raise OptionError(what, text, f"KEY=VALUE,... with KEY one of {', '.join(TRIAL_KEYS)}")
+        given[key] = value
+    if "ik" not in given:
+        raise OptionError(what, text, "an ik=MOTION.mot entry")
+    fields = _spec_fields(a)
+    if "emg" in given:
+        if a.emg_map is None:
+            raise OptionError(what, text, "emg= with --emg-map (the channels' muscles)")
+        fields["emg"] = EMGSpec(
+            given["emg"],
+            read_emg_map(a.emg_map),
+            mode=a.emg_mode,
+            bound=a.emg_bound,
+            scale=_pair_option("emg-scale", a.emg_scale),
+            weight=a.emg_weight,
+        )
+    if "us" in given:
+        fields["fiber_lengths"] = FiberLengthSpec(given["us"], a.us_weight)
+    try:
+        window = {k: float(given[k]) for k in ("t0", "t1") if k in given}
+    except ValueError:
+        raise OptionError(what, text, "t0= and t1= in seconds") from None
+    spec = ProblemSpec(
+        model=a.model,
+        motion=given["ik"],
+        coordinates=_coordinates(a),
+        loads=given.get("loads"),
+        id_file=given.get("id"),
+        **window,
+        **fields,
+    )
+    return given.get("name", f"trial_{number}"), spec
+
+
+def _estimate(a: argparse.Namespace) -> int:
+    from mrsolve.models.exceptions import OptionError
+
+    from .study import Study
+
+    if a.emg is not None:
+        raise OptionError("emg", a.emg, "each trial's EMG as emg=FILE in its --trial")
+    trials = tuple(_trial(a, t, k, "trial") for k, t in enumerate(a.trial, 1))
+    held = tuple(_trial(a, t, k, "validate") for k, t in enumerate(a.validate, len(trials) + 1))
+    names = [n for n, _ in trials + held]
+    if len(set(names)) != len(names):
+        raise OptionError("trial", ", ".join(names), "trials of different names")
+    if not trials[0][1].estimate:
+        raise OptionError("estimate", "none", "the parameters to estimate, P:MUSCLES=MIN,MAX")
+    for name, spec in held:
+        if spec.fiber_lengths is None:
+            raise OptionError("validate", name, "a held-out trial with us=FILE to compare with")
+    study = Study(trials, held, formulation=a.formulation or 3, guess=a.guess)
+    return _run_study(a, study, Path("out") / "estimate")
+
+
+def _run_study(a: argparse.Namespace, study, default_out: Path) -> int:
+    """Estimate, validate, write the folder (:mod:`mrsolve.ocp.study`)."""
     from mrsolve.models.files import replace_folder
 
-    from .examples import STUDIES
     from .output import check_output_folder, is_output_folder
     from .study import run_study, study_files
 
     started = time.perf_counter()
-    out = check_output_folder(output_folder(a.out, Path("out") / a.example))
-    study = STUDIES[a.example]()
+    out = check_output_folder(output_folder(a.out, default_out))
     if a.formulation is not None:
         study = replace(study, formulation=a.formulation)
     study = replace(study, guess=a.guess)
@@ -524,6 +599,8 @@ def _problem_args(p: argparse.ArgumentParser, example: bool | str) -> None:
         p.add_argument(
             "--coordinates", required=True, help="comma-separated coordinates to balance"
         )
+    elif example == "estimate":
+        pass  # the model, coordinates and trials are the command's own
     elif example:
         from .examples import EXAMPLES, STUDIES
 
@@ -711,6 +788,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_flags(p)
     p.set_defaults(run=_solve)
+
+    p = sub.add_parser(
+        "estimate",
+        help="estimate muscle parameters from several trials in one NLP, check held-out ones",
+        description="Muscle parameter factors (--estimate) estimated from the --trial trials "
+        "at once (parameters shared, each trial its own states and controls), informed by "
+        "their measured fiber lengths (us=) and/or EMG (emg=, with --emg-map); each "
+        "--validate trial is then solved with the generic and the estimated parameters and "
+        "its fiber lengths compared with its us= file. Writes estimation/, validation/, "
+        "model_estimated.osim and summary.json (parameters, validation).",
+        formatter_class=defaults,
+    )
+    p.add_argument("--model", required=True, help="OpenSim model (.osim)")
+    p.add_argument("--coordinates", required=True, help="comma-separated coordinates to balance")
+    p.add_argument(
+        "--trial",
+        action="append",
+        required=True,
+        metavar="ik=IK.mot,id=ID.sto,us=US.mot[,emg=EMG.mot,loads=X.xml,t0=S,t1=S,name=N]",
+        help="an estimation trial (repeatable)",
+    )
+    p.add_argument(
+        "--validate",
+        action="append",
+        default=[],
+        metavar="ik=IK.mot,id=ID.sto,us=US.mot[,...]",
+        help="a held-out trial (repeatable)",
+    )
+    _problem_args(p, example="estimate")
+    _solver_args(p)
+    add_flags(p)
+    p.set_defaults(run=_estimate, example=None)
 
     p = sub.add_parser(
         "from-markers",

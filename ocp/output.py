@@ -70,6 +70,8 @@ __all__ = [
 SCHEMA = "mrsolve-output"
 VERSION = 1
 SUMMARY = "summary.json"
+#: The model with a solve's estimated parameters (only with ``estimate``).
+ESTIMATED_MODEL = "model_estimated.osim"
 #: Where a failed solve's last iterate goes (never under a result's names).
 FAILED_ITERATE = "failed_iterate"
 
@@ -260,7 +262,12 @@ def solution_files(folder: Path, sol: Solution, extra: dict | None = None) -> di
     if not sol.converged:
         summary["diagnosis"] = sol.diagnosis.to_json()
         tables = {f"{FAILED_ITERATE}/{name}": t for name, t in tables.items()}
-    return _files(folder, tables, summary)
+    files = _files(folder, tables, summary)
+    if sol.converged and sol.problem.estimate and sol.problem.spec is not None:
+        from .parameters import estimated_model_text
+
+        files[ESTIMATED_MODEL] = estimated_model_text(sol.problem.spec.model, sol)
+    return files
 
 
 def write_solution(

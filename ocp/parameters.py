@@ -14,10 +14,14 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import OptionError
+from mrsolve.models.osim import parse_xml
+from mrsolve.models.osim_writer import document_text, set_muscle_properties
 from mrsolve.muscles import MuscleParameters
+from mrsolve.muscles.curves import tendon_force_length_inverse
 from mrsolve.muscles.parameters import SCALED
 
 __all__ = [
@@ -28,6 +32,7 @@ __all__ = [
     "factor_columns",
     "scaled_parameters",
     "parameter_table",
+    "estimated_model_text",
 ]
 
 #: Estimable parameters, with what they are called on the command line.
@@ -194,3 +199,26 @@ def parameter_table(problem, factors: np.ndarray) -> list[dict]:
 def _kT(params, i: int) -> float:
     k = params.curves.kT
     return float(k[i] if np.ndim(k) else k)
+
+
+def estimated_model_text(source: str | Path, sol) -> str:
+    """The `.osim` document `source` with the estimated parameters of
+    `sol`'s problem: optimal fiber and tendon slack lengths, and the tendon
+    strain at one normalized force of the estimated tendon curves (OpenSim's
+    tendon curves differ from the paper's; the strain is what both keep)."""
+    p = sol.problem
+    estimated = sol.muscles
+    values: dict[str, dict[str, float]] = {}
+    for g in p.estimate:
+        for name in g.muscles:
+            i = p.muscles.index(name)
+            props = values.setdefault(name, {})
+            if g.parameter == "l_M0":
+                props["optimal_fiber_length"] = float(estimated.l_M0[i])
+            elif g.parameter == "l_Ts":
+                props["tendon_slack_length"] = float(estimated.l_Ts[i])
+            else:
+                one = estimated.subset([i])
+                props["tendon_strain"] = float(tendon_force_length_inverse(1.0, one.curves)[0] - 1)
+    root = parse_xml(Path(source), comments=True)
+    return document_text(set_muscle_properties(root, values, str(source)))

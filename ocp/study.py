@@ -25,9 +25,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from mrsolve.models.osim import parse_xml
-from mrsolve.models.osim_writer import document_text, set_muscle_properties
-from mrsolve.muscles.curves import tendon_force_length_inverse
 
 from .estimation import Estimate, estimate, mesh_intervals
 from .parameters import ParameterGroup
@@ -36,7 +33,7 @@ from .solution import Solution
 from .solver import SolverOptions, solve
 from .tracking import fiber_length_agreement, load_fiber_lengths
 
-__all__ = ["Study", "StudyResult", "run_study", "study_files", "estimated_model_text"]
+__all__ = ["Study", "StudyResult", "run_study", "study_files", "fixed_groups"]
 
 #: ``"schema"`` of a study folder's summary.
 SCHEMA = "mrsolve-estimation"
@@ -163,33 +160,11 @@ def run_study(
     return StudyResult(study, est, tuple(checked), time.perf_counter() - started)
 
 
-def estimated_model_text(source: str | Path, sol: Solution) -> str:
-    """The `.osim` document `source` with the estimated parameters of
-    `sol`'s problem: optimal fiber and tendon slack lengths, and the tendon
-    strain at one normalized force of the estimated tendon curves (OpenSim's
-    tendon curves differ from the paper's; the strain is what both keep)."""
-    p = sol.problem
-    estimated = sol.muscles
-    values: dict[str, dict[str, float]] = {}
-    for g in p.estimate:
-        for name in g.muscles:
-            i = p.muscles.index(name)
-            props = values.setdefault(name, {})
-            if g.parameter == "l_M0":
-                props["optimal_fiber_length"] = float(estimated.l_M0[i])
-            elif g.parameter == "l_Ts":
-                props["tendon_slack_length"] = float(estimated.l_Ts[i])
-            else:
-                one = estimated.subset([i])
-                props["tendon_strain"] = float(tendon_force_length_inverse(1.0, one.curves)[0] - 1)
-    root = parse_xml(Path(source), comments=True)
-    return document_text(set_muscle_properties(root, values, str(source)))
-
-
 def study_files(folder: Path, result: StudyResult) -> dict[str, str]:
     """The files (name -> text) of a study's output folder (see the module
     documentation)."""
-    from .output import solution_files
+    from .output import ESTIMATED_MODEL, solution_files
+    from .parameters import estimated_model_text
 
     est = result.estimate
     files: dict[str, str] = {}
@@ -203,7 +178,7 @@ def study_files(folder: Path, result: StudyResult) -> dict[str, str]:
                 files[f"{sub}/{key}"] = text
     first = est.solutions[0]
     if est.converged:
-        files["model_estimated.osim"] = estimated_model_text(first.problem.spec.model, first)
+        files[ESTIMATED_MODEL] = estimated_model_text(first.problem.spec.model, first)
     import json
 
     summary = {

@@ -395,3 +395,63 @@ def test_us_column_of_no_muscle(capsys, us_case):
     folder, argv = us_case
     _edit_us(folder, label="gastrocnemius")
     _refused(capsys, argv, "gastrocnemius")
+
+
+# ---- mrsolve estimate -------------------------------------------------------------------
+
+
+def test_estimate_command(tmp_path, capsys):
+    """Two estimation trials (halves of us_tracking's trial 1) and a
+    held-out one (part of trial 2): the folder's summary carries the
+    parameters and the validation, and model_estimated.osim the estimated
+    optimal fiber length."""
+    import json
+
+    from mrsolve.models.osim import read_osim
+
+    d = DATA / "us_tracking"
+
+    def trial(i, t0, t1):
+        files = f"ik={d}/trial_{i}_IK.mot,id={d}/trial_{i}_ID.mot,us={d}/trial_{i}_US.mot"
+        return f"{files},t0={t0},t1={t1}"
+
+    out = tmp_path / "out"
+    argv = [
+        "estimate",
+        "--model", str(d / "model.osim"),
+        "--coordinates", "ankle_angle_l,knee_angle_l",
+        "--muscles", "med_gas_l,lat_gas_l,soleus_l,tib_ant_l,bifemsh_l,vas_lat_l,rect_fem_l",
+        "--trial", trial(1, 2.45, 2.95),
+        "--trial", trial(1, 3.0, 3.5),
+        "--validate", trial(2, 3.7, 4.2),
+        "--estimate", "l_M0:med_gas_l=0.7,1.5",
+        "--out", str(out),
+        "--quiet",
+    ]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    (row,) = summary["parameters"]
+    assert row["muscle"] == "med_gas_l" and row["parameter"] == "l_M0"
+    assert row["estimated"] == pytest.approx(row["generic"] * row["factor"])
+    check = summary["validation"]["trial_3"]
+    assert check["fiber_length_rms_generic"] > 0 and check["fiber_length_rms_estimated"] > 0
+    model = read_osim(out / "model_estimated.osim")
+    assert model.muscle("med_gas_l").optimal_fiber_length == pytest.approx(row["estimated"])
+    assert (out / "estimation" / "trial_1" / "summary.json").is_file()
+    assert (out / "validation" / "trial_3_estimated" / "summary.json").is_file()
+
+
+def test_estimate_command_bad_input(tmp_path, capsys):
+    d = DATA / "us_tracking"
+    base = [
+        "estimate",
+        "--model", str(d / "model.osim"),
+        "--coordinates", "ankle_angle_l",
+        "--estimate", "l_M0:med_gas_l",
+        "--out", str(tmp_path / "out"),
+    ]  # fmt: skip
+    _refused(capsys, [*base, "--trial", f"id={d}/trial_1_ID.mot"], "ik=")
+    _refused(capsys, [*base, "--trial", f"ik={d}/trial_1_IK.mot,speed=3"], "speed=3")
+    good = f"ik={d}/trial_1_IK.mot,id={d}/trial_1_ID.mot,us={d}/trial_1_US.mot"
+    _refused(capsys, [*base, "--trial", good, "--validate", f"ik={d}/trial_2_IK.mot"], "us=FILE")
+    assert not (tmp_path / "out").exists()
