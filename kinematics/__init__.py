@@ -27,63 +27,72 @@ Pinocchio.
 - :mod:`~mrsolve.kinematics.pipeline`: from files to results.
 """
 
-from .couplers import coupler_jacobian, dependent_values, independent_coordinates
-from .ik_output import write_ik_results
-from .ik_setup import IKSetup, read_ik_setup
-from .inverse_dynamics import AppliedLoad, applied_loads, inverse_dynamics
-from .inverse_kinematics import IKResult, inverse_kinematics
-from .muscle_paths import PathGeometry, body_kinematics, path_geometry, path_points
-from .path_switches import PathSwitch, describe_switches
-from .pipeline import (
-    Motion,
-    body_tables,
-    geometry_tables,
-    inverse_dynamics_table,
-    load_motion,
-)
-from .scale_setup import ScaleSetup, read_scale_setup
-from .scaling import ScaleResult, scale_model
-from .skeleton import Skeleton
-from .storage import Table, read_table, write_sto
-from .wrap_ellipsoid import wrap_ellipsoid, wrap_ellipsoid_batch
-from .wrap_segment import SegmentWrap, wrap_segment
-from .wrap_torus import torus_rows, wrap_torus
+from mrsolve.models.lazy import lazy_exports
 
-__all__ = [
-    "AppliedLoad",
-    "IKResult",
-    "IKSetup",
-    "Motion",
-    "PathGeometry",
-    "PathSwitch",
-    "ScaleResult",
-    "ScaleSetup",
-    "SegmentWrap",
-    "Skeleton",
-    "Table",
-    "applied_loads",
-    "body_kinematics",
-    "body_tables",
-    "coupler_jacobian",
-    "dependent_values",
-    "describe_switches",
-    "geometry_tables",
-    "independent_coordinates",
-    "inverse_dynamics",
-    "inverse_dynamics_table",
-    "inverse_kinematics",
-    "load_motion",
-    "path_geometry",
-    "path_points",
-    "scale_model",
-    "read_ik_setup",
-    "read_scale_setup",
-    "read_table",
-    "torus_rows",
-    "wrap_ellipsoid",
-    "wrap_ellipsoid_batch",
-    "wrap_segment",
-    "wrap_torus",
-    "write_ik_results",
-    "write_sto",
-]
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        ".couplers": (
+            "coupler_jacobian",
+            "dependent_values",
+            "independent_coordinates",
+        ),
+        ".ik_output": ("write_ik_results",),
+        ".ik_setup": (
+            "IKSetup",
+            "read_ik_setup",
+        ),
+        ".inverse_dynamics": (
+            "AppliedLoad",
+            "applied_loads",
+            "inverse_dynamics",
+        ),
+        ".inverse_kinematics": (
+            "IKResult",
+            "inverse_kinematics",
+        ),
+        ".muscle_paths": (
+            "PathGeometry",
+            "body_kinematics",
+            "path_geometry",
+            "path_points",
+        ),
+        ".path_switches": (
+            "PathSwitch",
+            "describe_switches",
+        ),
+        ".pipeline": (
+            "Motion",
+            "body_tables",
+            "geometry_tables",
+            "inverse_dynamics_table",
+            "load_motion",
+        ),
+        ".scale_setup": (
+            "ScaleSetup",
+            "read_scale_setup",
+        ),
+        ".scaling": (
+            "ScaleResult",
+            "scale_model",
+        ),
+        ".skeleton": ("Skeleton",),
+        ".storage": (
+            "Table",
+            "read_table",
+            "write_sto",
+        ),
+        ".wrap_ellipsoid": (
+            "wrap_ellipsoid",
+            "wrap_ellipsoid_batch",
+        ),
+        ".wrap_segment": (
+            "SegmentWrap",
+            "wrap_segment",
+        ),
+        ".wrap_torus": (
+            "torus_rows",
+            "wrap_torus",
+        ),
+    },
+)

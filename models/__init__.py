@@ -16,54 +16,44 @@
 - :mod:`~mrsolve.models.exceptions`: the errors, one root class.
 """
 
-from .conversion_reader import read_conversion
-from .convert import Conversion, cached_conversion, convert
-from .exceptions import DataFileError, ModelFileError, MrsolveError, UnsupportedElementError
-from .model import (
-    Body,
-    Coordinate,
-    CoordinateCoupler,
-    Joint,
-    Marker,
-    Model,
-    Muscle,
-    PathWrap,
-    WrapCylinder,
-    WrapEllipsoid,
-    WrapObject,
-    WrapSphere,
-    WrapTorus,
-)
-from .osim import read_osim, read_osim_document
-from .osim_writer import write_osim
-from .scale import scale_document
-from .urdf_reader import read_urdf
+from mrsolve.models.lazy import lazy_exports
 
-__all__ = [
-    "Body",
-    "Conversion",
-    "Coordinate",
-    "CoordinateCoupler",
-    "DataFileError",
-    "Joint",
-    "Marker",
-    "Model",
-    "ModelFileError",
-    "MrsolveError",
-    "Muscle",
-    "PathWrap",
-    "UnsupportedElementError",
-    "WrapCylinder",
-    "WrapEllipsoid",
-    "WrapObject",
-    "WrapSphere",
-    "WrapTorus",
-    "cached_conversion",
-    "convert",
-    "read_conversion",
-    "read_osim",
-    "read_osim_document",
-    "scale_document",
-    "write_osim",
-    "read_urdf",
-]
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        ".conversion_reader": ("read_conversion",),
+        ".convert": (
+            "Conversion",
+            "cached_conversion",
+            "convert",
+        ),
+        ".exceptions": (
+            "DataFileError",
+            "ModelFileError",
+            "MrsolveError",
+            "UnsupportedElementError",
+        ),
+        ".model": (
+            "Body",
+            "Coordinate",
+            "CoordinateCoupler",
+            "Joint",
+            "Marker",
+            "Model",
+            "Muscle",
+            "PathWrap",
+            "WrapCylinder",
+            "WrapEllipsoid",
+            "WrapObject",
+            "WrapSphere",
+            "WrapTorus",
+        ),
+        ".osim": (
+            "read_osim",
+            "read_osim_document",
+        ),
+        ".osim_writer": ("write_osim",),
+        ".scale": ("scale_document",),
+        ".urdf_reader": ("read_urdf",),
+    },
+)

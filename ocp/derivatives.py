@@ -148,6 +148,17 @@ def compiled(d: PointDerivatives, cache: Path, flags: tuple[str, ...] = ("-O2",)
     )
 
 
+def _dm(matrix) -> ca.DM:
+    """A SciPy sparse matrix as a sparse CasADi DM (duplicates summed),
+    built from its compressed columns (``casadi.DM(matrix)`` goes through
+    a path ten times slower)."""
+    c = sp.csc_matrix(matrix)
+    c.sum_duplicates()
+    c.sort_indices()
+    pattern = ca.Sparsity(c.shape[0], c.shape[1], c.indptr.tolist(), c.indices.tolist())
+    return ca.DM(pattern, c.data)
+
+
 def _linear_maps(transcription, nx: int, ns: int, nc: int, h: float, held=()):
     """(A_X, A_D, number of defects) such that [vec(defects); initial slopes
     of the state rows `held`] = A_X vec(X) + A_D vec(XDOT)."""
@@ -264,7 +275,7 @@ def assemble(
         jac_const.append(ax.data)
 
         q_all, jnz, cost_all, grad_all = mapped(di.jac, nc)(xc, us, pdata, thetas)
-        lin = ca.mtimes(ca.DM(a_x), ca.vec(xs)) + ca.mtimes(ca.DM(a_d), ca.vec(q_all[:nx, :]))
+        lin = ca.mtimes(_dm(a_x), ca.vec(xs)) + ca.mtimes(_dm(a_d), ca.vec(q_all[:nx, :]))
         g_parts.append(ca.densify(ca.vertcat(lin[:ndef], ca.vec(q_all[nx:, :]), lin[ndef:])))
         # (stacked nonzeros, source index of each entry, its coefficient)
         jac_values.append(
@@ -279,7 +290,7 @@ def assemble(
         # ---- Hessian of the Lagrangian -------------------------------------------
         lam_i = lam_g[int(g_start[i]) : int(g_start[i + 1])]
         lam_lin = ca.vertcat(lam_i[layout.defects_slice], lam_i[layout.initial_slice])
-        mu = ca.reshape(ca.mtimes(ca.DM(a_d.T.tocsc()), lam_lin), nx, nc)
+        mu = ca.reshape(ca.mtimes(_dm(a_d.T), lam_lin), nx, nc)
         nu_ = ca.reshape(lam_i[layout.path_slice], npath, nc)
         sigma = lam_f * ca.DM(weights).T
         hnz = mapped(di.hess, nc)(xc, us, pdata, thetas, sigma, ca.vertcat(mu, nu_))
@@ -311,7 +322,7 @@ def assemble(
     jac_sp = ca.Sparsity.triplet(ng, nw, r_u.tolist(), c_u.tolist())
     jnz_all = ca.vertcat(*[v[0] for v in jac_values])
     g = ca.vertcat(*g_parts)
-    jac = ca.MX(jac_sp, ca.mtimes(ca.DM(k_jac), jnz_all) + ca.DM(c_jac))
+    jac = ca.MX(jac_sp, ca.mtimes(_dm(k_jac), jnz_all) + ca.DM(c_jac))
     jac_g = ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
 
     # Gradient: each point's weighted gradient scattered into w.
@@ -320,7 +331,7 @@ def assemble(
     k_grad = sp.csr_matrix((g_w, (g_sel, np.arange(g_sel.size))), shape=(nw, g_sel.size))
     f = ca.densify(f_total)
     # IPOPT reads the gradient as a dense vector.
-    grad = ca.densify(ca.mtimes(ca.DM(k_grad), ca.vertcat(*grad_values)))
+    grad = ca.densify(ca.mtimes(_dm(k_grad), ca.vertcat(*grad_values)))
     grad_f = ca.Function("nlp_grad_f", [w, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
 
     # Hessian: the per-point upper triangles scattered (w's order keeps
@@ -330,7 +341,7 @@ def assemble(
         (np.ones(hindex.size), (hindex, np.arange(hindex.size))), shape=(r_h.size, hindex.size)
     )
     hess_sp = ca.Sparsity.triplet(nw, nw, r_h.tolist(), c_h.tolist())
-    hess = ca.MX(hess_sp, ca.mtimes(ca.DM(k_hess), ca.vertcat(*hess_values)))
+    hess = ca.MX(hess_sp, ca.mtimes(_dm(k_hess), ca.vertcat(*hess_values)))
     hess_lag = ca.Function(
         "nlp_hess_l", [w, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )

@@ -1,0 +1,32 @@
+"""Package attributes imported on first use (PEP 562), so that importing a
+package (``mrsolve.models``, ``mrsolve.kinematics``) loads none of its
+modules until one of its names is asked for: the command line then pays
+only for the modules a command uses (SciPy's spatial and optimization
+modules take a third of a second to import)."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+__all__ = ["lazy_exports"]
+
+
+def lazy_exports(
+    package: str, exports: dict[str, tuple[str, ...]]
+) -> tuple[Callable[[str], object], Callable[[], list[str]], list[str]]:
+    """(``__getattr__``, ``__dir__``, ``__all__``) for `package` exporting
+    the names of each module: ``{".module": ("name", ...)}``."""
+    where = {name: module for module, names in exports.items() for name in names}
+
+    def getattr_(name: str):
+        try:
+            module = where[name]
+        except KeyError:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
+        return getattr(importlib.import_module(module, package), name)
+
+    def dir_() -> list[str]:
+        return sorted(where)
+
+    return getattr_, dir_, sorted(where)
