@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Literal
 
 from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.files import read_xml_part
 
 __all__ = ["IKMarkerTask", "IKCoordinateTask", "IKSetup", "read_ik_setup", "VALUE_TYPES"]
 
@@ -262,17 +263,5 @@ def read_ik_setup(path: str | os.PathLike[str]) -> IKSetup:
             value_type, time_range not two numbers), a task named twice.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected an OpenSim IK setup .xml)")
-    try:
-        root = ET.parse(p).getroot()
-    except ET.ParseError as e:
-        raise DataFileError(str(p), f"malformed XML ({e})") from None
-    except OSError as e:
-        raise DataFileError(str(p), f"cannot be read ({e.strerror})") from None
-    tool = root if root.tag == "InverseKinematicsTool" else root.find("InverseKinematicsTool")
-    if tool is None:
-        raise DataFileError(
-            str(p), f"<{root.tag}> holds no <InverseKinematicsTool>; not an IK setup file"
-        )
+    tool = read_xml_part(p, "InverseKinematicsTool", "an OpenSim IK setup .xml")
     return SetupReader(p).read(tool)

@@ -39,7 +39,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.files import read_xml_part
 
 from .ik_setup import IKCoordinateTask, IKMarkerTask, SetupReader
 
@@ -330,15 +330,5 @@ def read_scale_setup(path: str | os.PathLike[str]) -> ScaleSetup:
             OpenSim would not take (see the module docstring).
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected an OpenSim scale setup .xml)")
-    try:
-        root = ET.parse(p).getroot()
-    except ET.ParseError as e:
-        raise DataFileError(str(p), f"malformed XML ({e})") from None
-    except OSError as e:
-        raise DataFileError(str(p), f"cannot be read ({e.strerror})") from None
-    tool = root if root.tag == "ScaleTool" else root.find("ScaleTool")
-    if tool is None:
-        raise DataFileError(str(p), f"<{root.tag}> holds no <ScaleTool>; not a scale setup file")
+    tool = read_xml_part(p, "ScaleTool", "an OpenSim scale setup .xml")
     return _ScaleReader(p).read_tool(tool)

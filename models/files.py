@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .exceptions import DataFileError
 
-__all__ = ["write_atomic", "replace_folder", "ensure_folder"]
+__all__ = ["write_atomic", "replace_folder", "ensure_folder", "read_xml_part"]
 
 
 def _umask() -> int:
@@ -108,3 +108,26 @@ def replace_folder(
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return [out / name for name in files]
+
+
+def read_xml_part(path: str | os.PathLike[str], tag: str, what: str):
+    """The `tag` element of an XML file (its root or a child of the root:
+    OpenSim setups come with and without an ``<OpenSimDocument>``), for a
+    file that is `what` (e.g. "an OpenSim IK setup .xml"); a missing,
+    unreadable or malformed file, or one without it, raises DataFileError
+    naming the file."""
+    import xml.etree.ElementTree as ET
+
+    p = Path(path)
+    if not p.is_file():
+        raise DataFileError(str(p), f"file not found (expected {what})")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as e:
+        raise DataFileError(str(p), f"malformed XML ({e})") from None
+    except OSError as e:
+        raise DataFileError(str(p), f"cannot be read ({e.strerror})") from None
+    part = root if root.tag == tag else root.find(tag)
+    if part is None:
+        raise DataFileError(str(p), f"<{root.tag}> holds no <{tag}>; not {what}")
+    return part

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import DataFileError, ModelFileError
+from .files import read_xml_part
 from .osim import document_frames, resolve_socket
 
 __all__ = ["read_marker_set", "update_markers", "keep_markers", "move_markers", "set_model_name"]
@@ -41,17 +42,7 @@ def read_marker_set(
             location is not three numbers.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected an OpenSim marker set .xml)")
-    try:
-        doc = ET.parse(p).getroot()
-    except ET.ParseError as e:
-        raise DataFileError(str(p), f"malformed XML ({e})") from None
-    except OSError as e:
-        raise DataFileError(str(p), f"cannot be read ({e.strerror})") from None
-    markers = doc if doc.tag == "MarkerSet" else doc.find("MarkerSet")
-    if markers is None:
-        raise DataFileError(str(p), f"<{doc.tag}> holds no <MarkerSet>; not a marker set file")
+    markers = read_xml_part(p, "MarkerSet", "an OpenSim marker set .xml")
     frames = document_frames(root, source)
     bodies = sorted({b for b, _ in frames.values()})
     out = []

@@ -208,21 +208,13 @@ class EMGData:
 
     def sample(self, t: np.ndarray) -> np.ndarray:
         """(len(t), n_channels) envelopes at times `t` [s] (linear)."""
-        t = np.asarray(t, dtype=float)
-        return np.column_stack([np.interp(t, self.times, v) for v in self.values.T])
+        return _linear(self.times, self.values, t)
 
     def subset(self, muscles: np.ndarray) -> EMGData:
         """The EMG of some of the problem's muscles (indices), renumbered."""
-        muscles = np.asarray(muscles)
-        keep = np.isin(self.muscles, muscles)
-        where = {int(m): k for k, m in enumerate(muscles)}
+        keep, renumbered = _renumber(self.muscles, muscles)
         return EMGData(
-            self.spec,
-            self.channels,
-            np.array([where[int(m)] for m in self.muscles[keep]], dtype=int),
-            self.channel_of[keep],
-            self.times,
-            self.values,
+            self.spec, self.channels, renumbered, self.channel_of[keep], self.times, self.values
         )
 
 
@@ -244,19 +236,27 @@ class FiberLengthData:
 
     def sample(self, t: np.ndarray) -> np.ndarray:
         """(len(t), len(muscles)) fiber lengths at times `t` [s] [m] (linear)."""
-        t = np.asarray(t, dtype=float)
-        return np.column_stack([np.interp(t, self.times, v) for v in self.values.T])
+        return _linear(self.times, self.values, t)
 
     def subset(self, muscles: np.ndarray) -> FiberLengthData:
-        muscles = np.asarray(muscles)
-        keep = np.isin(self.muscles, muscles)
-        where = {int(m): k for k, m in enumerate(muscles)}
-        return FiberLengthData(
-            self.spec,
-            np.array([where[int(m)] for m in self.muscles[keep]], dtype=int),
-            self.times,
-            self.values[:, keep],
-        )
+        """The measurements of some of the problem's muscles (indices), renumbered."""
+        keep, renumbered = _renumber(self.muscles, muscles)
+        return FiberLengthData(self.spec, renumbered, self.times, self.values[:, keep])
+
+
+def _linear(times: np.ndarray, values: np.ndarray, t) -> np.ndarray:
+    """(len(t), columns) of `values` interpolated linearly at `t` [s]."""
+    t = np.asarray(t, dtype=float)
+    return np.column_stack([np.interp(t, times, v) for v in values.T])
+
+
+def _renumber(members: np.ndarray, muscles) -> tuple[np.ndarray, np.ndarray]:
+    """Which of `members` (muscle indices) are among `muscles` (indices of
+    a subproblem's muscles), and their indices in the subproblem."""
+    muscles = np.asarray(muscles)
+    keep = np.isin(members, muscles)
+    where = {int(m): k for k, m in enumerate(muscles)}
+    return keep, np.array([where[int(m)] for m in members[keep]], dtype=int)
 
 
 def _covers(path, times: np.ndarray, t0: float, t1: float, what: str) -> None:
