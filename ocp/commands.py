@@ -1,5 +1,5 @@
-"""The ocp layer's commands: ``mrsolve solve``, ``static``, ``run`` and
-``verify``."""
+"""The ocp layer's commands: ``mrsolve solve``, ``static``, ``run``,
+``verify`` and ``batch``."""
 
 from __future__ import annotations
 
@@ -441,3 +441,55 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="show only which check is running")
     add_flags(p)
     p.set_defaults(run=_verify)
+
+    _register_batch(sub)
+
+
+# ---- mrsolve batch (ocp/batch.py) ---------------------------------------------------
+
+
+def _batch(a: argparse.Namespace) -> int:
+    from .batch import read_trials, run_batch
+
+    out = output_folder(a.out)
+    report = run_batch(
+        read_trials(a.trials), out, workers=a.workers, scheduler=a.scheduler, force=a.force
+    )
+    failed = [r.trial for r in report.rows if r.status != "ok"]
+    ran = sum(1 for r in report.rows if r.worker and not r.reused)
+    listed = f" ({', '.join(failed[:5])}{' ...' if len(failed) > 5 else ''})" if failed else ""
+    print(
+        f"batch: {report.ok} of {len(report.rows)} trials ok, {len(failed)} failed{listed}, "
+        f"{report.reused} from an earlier run; {ran} run in {report.seconds:.1f} s on "
+        f"{report.workers} worker(s) ({60.0 * ran / report.seconds:.1f} trials per minute); "
+        f"summary in {out / 'summary.csv'}"
+    )
+    return 0 if not failed else 1
+
+
+def _register_batch(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "batch",
+        help="solve many trials in parallel (dask.distributed)",
+        formatter_class=DefaultsFormatter,
+        description="Solve the trials of a batch file in parallel worker processes: a "
+        "LocalCluster here, or the workers of a dask scheduler. TRIALS.toml has a [defaults] "
+        "table and [[trial]] entries with a name and mrsolve solve's options by their long "
+        "names (model, ik, loads or id, t0, t1, coordinates as a list, formulation = 4, ...); "
+        "a trial's keys override the defaults. Each trial's results go to OUT/NAME/, a "
+        "summary to OUT/summary.csv and .json as trials finish; trials whose results are "
+        "complete are skipped (--force redoes them). Exit code 0 when every trial is ok, 1 "
+        'when one failed. Needs dask: pip install "mrsolve[batch]".',
+    )
+    p.add_argument("trials", help="the batch file (TOML)")
+    p.add_argument("--out", required=True, help="the batch's output folder")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes of the local cluster (default: one per core); with "
+        "--scheduler, the workers to wait for (default 1)",
+    )
+    p.add_argument("--scheduler", help="address of a running dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--force", action="store_true", help="redo trials that are complete already")
+    add_flags(p, unsupported=False)
+    p.set_defaults(run=_batch)
