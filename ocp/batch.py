@@ -137,6 +137,7 @@ COLUMNS = (
     "build_seconds",
     "solve_seconds",
     "wall_seconds",
+    "cpu_seconds",
     "ipopt_status",
     "error",
     "reused",
@@ -510,6 +511,8 @@ class TrialRow:
         build_seconds, solve_seconds: Building the NLP, and IPOPT [s].
         wall_seconds: The whole trial on its worker: motion, problem,
             solve, files [s].
+        cpu_seconds: CPU time of its worker process meanwhile [s] (well
+            below `wall_seconds`: the worker waited for a core).
         ipopt_status: IPOPT's return status.
         error: Why it failed, in one line ("" when ok).
         reused: Its results are those of an earlier run, found complete.
@@ -526,6 +529,7 @@ class TrialRow:
     build_seconds: float | None = None
     solve_seconds: float | None = None
     wall_seconds: float | None = None
+    cpu_seconds: float | None = None
     ipopt_status: str = ""
     error: str = ""
     reused: bool = False
@@ -626,7 +630,7 @@ def solve_trial(trial: Trial) -> TrialOutcome:
     :func:`cached_motion`, its problem, IPOPT, its files written to a
     temporary folder and returned. An error (bad input, a bug) is returned
     as a failed row, never raised."""
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     base = {"trial": trial.name, "worker": worker}
     with _SOLVING, warnings.catch_warnings(record=True) as caught:
@@ -645,13 +649,14 @@ def solve_trial(trial: Trial) -> TrialOutcome:
                 guess=s.guess,
                 options=s.options,
             )
-            wall = time.perf_counter() - started
+            wall, cpu = time.perf_counter() - started, time.process_time() - cpu
             record = {
                 "trial": trial.name,
                 "settings": s.to_dict(),
                 "inputs": _inputs(trial.spec),
                 "worker": worker,
                 "wall_seconds": round(wall, 4),
+                "cpu_seconds": round(cpu, 4),
             }
             with tempfile.TemporaryDirectory(prefix="mrsolve-trial-") as tmp:
                 folder = Path(tmp) / trial.name
@@ -680,6 +685,7 @@ def solve_trial(trial: Trial) -> TrialOutcome:
         build_seconds=round(sol.build_seconds, 4),
         solve_seconds=round(sol.solve_seconds, 4),
         wall_seconds=round(wall, 4),
+        cpu_seconds=round(cpu, 4),
         ipopt_status=sol.status,
         error=error,
         warnings=notes,
@@ -733,6 +739,7 @@ def completed_row(out: Path, trial: Trial) -> TrialRow | None:
         build_seconds=summary.get("build_seconds"),
         solve_seconds=summary.get("solve_seconds"),
         wall_seconds=record.get("wall_seconds"),
+        cpu_seconds=record.get("cpu_seconds"),
         ipopt_status=status,
         error="" if converged else f"IPOPT: {status} (in an earlier run)",
         reused=True,

@@ -481,15 +481,20 @@ def _register_batch(sub: argparse._SubParsersAction) -> None:
         "complete are skipped (--force redoes them). Exit code 0 when every trial is ok, 1 "
         'when one failed. Needs dask: pip install "mrsolve[batch]".',
     )
-    p.add_argument("trials", help="the batch file (TOML)")
-    p.add_argument("--out", required=True, help="the batch's output folder")
+    p.add_argument("trials", metavar="TRIALS.toml", help="the batch file")
+    p.add_argument("--out", required=True, metavar="DIR", help="the batch's output folder")
     p.add_argument(
         "--workers",
         type=int,
+        metavar="N",
         help="worker processes of the local cluster (default: one per core); with "
         "--scheduler, the workers to wait for (default 1)",
     )
-    p.add_argument("--scheduler", help="address of a running dask scheduler (tcp://HOST:PORT)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of a running dask scheduler (tcp://HOST:PORT) instead of a local cluster",
+    )
     p.add_argument("--force", action="store_true", help="redo trials that are complete already")
     add_flags(p, unsupported=False)
     p.set_defaults(run=_batch)

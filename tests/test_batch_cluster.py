@@ -21,7 +21,14 @@ import pytest
 from mrsolve.models.conversion_reader import read_conversion
 from mrsolve.models.osim import read_osim
 from mrsolve.ocp import SolverOptions, build_problem, read_result, solve
-from mrsolve.ocp.batch import WORKER_ENV, InvalidTrial, completed_row, make_trials, run_batch
+from mrsolve.ocp.batch import (
+    COLUMNS,
+    WORKER_ENV,
+    InvalidTrial,
+    completed_row,
+    make_trials,
+    run_batch,
+)
 from mrsolve.viz.cli import main
 from shared_data import DATA, needs_data
 from test_batch import GAIT, gait_defaults, write_batch
@@ -61,17 +68,15 @@ def _check_summary(out: Path, report, names) -> list[dict]:
     assert rows["schema"] == "mrsolve-batch" and rows["complete"] is True
     assert [r["trial"] for r in rows["rows"]] == names
     csv = (out / "summary.csv").read_text().splitlines()
-    assert csv[0].split(",")[:10] == [
-        "trial",
-        "status",
-        "objective",
-        "iterations",
-        "max_reserve",
+    header = csv[0].split(",")
+    assert header == list(COLUMNS) == rows["columns"]
+    for column in ("trial", "status", "objective", "iterations", "max_reserve", "error"):
+        assert column in header
+    assert [c for c in header if c.endswith("_seconds")] == [
         "build_seconds",
         "solve_seconds",
         "wall_seconds",
-        "ipopt_status",
-        "error",
+        "cpu_seconds",
     ]
     assert len(csv) == 1 + len(names)
     assert [r.trial for r in report.rows] == names
