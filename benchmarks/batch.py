@@ -86,10 +86,25 @@ def model_of(trial: str) -> str:
     return trial.rsplit("_", 1)[0]
 
 
+def busy_seconds() -> tuple[float, float]:
+    """(busy, total) CPU time of the whole machine since boot [core-s]
+    (Linux /proc/stat), to see what other processes took during a run."""
+    values = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+    idle = values[3] + values[4]  # idle, iowait
+    tick = os.sysconf("SC_CLK_TCK")
+    return (sum(values) - idle) / tick, sum(values) / tick
+
+
 def measure(trials, out: Path, workers: int):
+    """The report of one run, its wall time [s], and the core-seconds that
+    processes other than its trials took meanwhile."""
+    busy0, total0 = busy_seconds()
     started = time.perf_counter()
     report = run_batch(trials, out, workers=workers, progress=True, force=True)
-    return report, time.perf_counter() - started
+    wall = time.perf_counter() - started
+    busy1, total1 = busy_seconds()
+    ours = sum(r.cpu_seconds for r in report.rows if r.cpu_seconds is not None)
+    return report, wall, (busy1 - busy0) - ours, total1 - total0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,10 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     assert all(isinstance(t, Trial) for t in trials), [str(t) for t in trials]
     with tempfile.TemporaryDirectory(prefix="mrsolve-batch-bench-") as tmp:
         root = Path(a.keep) if a.keep else Path(tmp)
-        load_before = os.getloadavg()
-        serial, serial_s = measure(trials, root / "serial", 1)
-        parallel, parallel_s = measure(trials, root / "parallel", a.workers)
-        load_after = os.getloadavg()
+        serial, serial_s, serial_other, serial_total = measure(trials, root / "serial", 1)
+        parallel, parallel_s, parallel_other, parallel_total = measure(
+            trials, root / "parallel", a.workers
+        )
     rows = {r.trial: r for r in serial.rows}
     prows = {r.trial: r for r in parallel.rows}
     diff = max(
@@ -151,18 +166,21 @@ def main(argv: list[str] | None = None) -> int:
 
     figures = [
         "",
-        "| run | workers | wall [s] | trials per minute |",
-        "|---|---|---|---|",
-        f"| serial | 1 | {serial_s:.1f} | {per_minute(serial_s):.1f} |",
-        f"| parallel | {parallel.workers} | {parallel_s:.1f} | {per_minute(parallel_s):.1f} |",
+        "| run | workers | wall [s] | trials per minute | CPU of other processes [core-s] |",
+        "|---|---|---|---|---|",
+        f"| serial | 1 | {serial_s:.1f} | {per_minute(serial_s):.1f} | "
+        f"{serial_other:.0f} of {serial_total:.0f} |",
+        f"| parallel | {parallel.workers} | {parallel_s:.1f} | {per_minute(parallel_s):.1f} | "
+        f"{parallel_other:.0f} of {parallel_total:.0f} |",
         "",
         f"**speedup {speedup:.2f}** (target 1.8); the serial run's trials took {work:.1f} s on "
         f"their worker (the rest of its wall time, {serial_s - work:.1f} s, is the cluster's "
         "start and stop and the client's writing); largest relative difference of the "
         f"objectives between the two runs {diff:.1e}; in the parallel run the workers loaded "
         f"{len(MODELS)} motions {sum(loads.values())} times, at most {max(loads.values())} time(s) "
-        "the same one on one worker; "
-        f"load average {load_before[0]:.2f} before, {load_after[0]:.2f} after.",
+        "the same one on one worker. CPU of other processes: the machine's busy time "
+        "less the trials' own (the cluster, the client, and whatever else runs here), of "
+        "the cores' time over the run.",
     ]
     failed = [f"{r.trial}: {r.error}" for r in serial.rows if r.status != "ok"]
     if failed:

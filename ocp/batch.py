@@ -95,6 +95,8 @@ from mrsolve.kinematics.pipeline import Motion, load_motion
 from mrsolve.models.commandline import add_flags
 from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 from mrsolve.models.files import ensure_folder, replace_folder, write_atomic
+from mrsolve.models.model import Model
+from mrsolve.models.osim import read_osim
 
 from .commands import _problem_args, _solver_args, _solver_options, _spec
 from .guess import GUESSES
@@ -122,6 +124,7 @@ __all__ = [
     "read_trials",
     "run_batch",
     "solve_trial",
+    "spanning_muscles",
 ]
 
 #: ``"schema"`` of the batch's own ``summary.json``.
@@ -1159,12 +1162,64 @@ def run_batch(
     )
 
 
+def spanning_muscles(model: Model, coordinates: Sequence[str]) -> int:
+    """How many muscles of `model` cross the joint of one of `coordinates`
+    (path points both on the joint's child side and elsewhere): before any
+    geometry, about the muscles a problem will have."""
+    children: dict[str, list[str]] = {}
+    for j in model.joints:
+        children.setdefault(j.parent, []).append(j.child)
+    joints = {j.name: j for j in model.joints}
+    sides = []
+    for c in coordinates:
+        below, stack = set(), [joints[model.coordinate(c).joint].child]
+        while stack:
+            body = stack.pop()
+            below.add(body)
+            stack += children.get(body, [])
+        sides.append(below)
+    return sum(
+        any(0 < sum(p.body in side for p in m.path) < len(m.path) for side in sides)
+        for m in model.muscles
+    )
+
+
+def _largest_first(todo: list[Trial]) -> list[Trial]:
+    """`todo`, the largest problems first (muscles x collocation points), so
+    that no long trial starts last while the other workers sit idle (ties keep
+    the batch's order). A model that cannot be read counts as small: its
+    worker reports why at once."""
+    models: dict[tuple[str, bool], Model | None] = {}
+
+    def size(t: Trial) -> int:
+        key = (t.spec.model, t.spec.ignore_unsupported)
+        if key not in models:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    models[key] = read_osim(t.spec.model, ignore_unsupported=key[1])
+                except MrsolveError:
+                    models[key] = None
+        model = models[key]
+        s = t.settings
+        points = s.intervals * (s.degree if s.transcription == "lgr" else 1)
+        if t.spec.muscles is not None:
+            return len(t.spec.muscles) * points
+        try:
+            return 0 if model is None else spanning_muscles(model, t.spec.coordinates) * points
+        except KeyError:  # a coordinate the model lacks
+            return 0
+
+    return sorted(todo, key=size, reverse=True)
+
+
 def _collect(client, todo: list[Trial], run: _Run) -> None:
-    """Submit `todo` to `client` and take in each result as it finishes."""
+    """Submit `todo` to `client`, largest first, and take in each result as
+    it finishes."""
     finished: queue.Queue = queue.Queue()
     tag = uuid.uuid4().hex[:8]
     futures = {}
-    for t in todo:
+    for t in _largest_first(todo):
         f = client.submit(solve_trial, t, key=f"mrsolve-trial-{t.name}-{tag}", pure=False)
         futures[f] = t
         f.add_done_callback(finished.put)

@@ -353,3 +353,48 @@ def test_trial_folder_completeness_decides_the_rerun(tmp_path):
     assert completed_row(out, trial) is None
     after = solve_trial(trial)
     assert after.row.motion_cached is False  # the cache saw the file change too
+
+
+# ---- the order of submission ----------------------------------------------------------
+
+
+@needs_data
+@pytest.mark.parametrize(
+    ("name", "side"),
+    [("gait10dof18musc", "r"), ("gait10dof18musc", "l"), ("gait2392", "r"), ("rajagopal2016", "l")],
+)
+def test_spanning_muscles_are_the_problems_muscles(name, side):
+    """The count that orders the trials, from the model's joints and path
+    points alone, is the number of muscles the problem gets from its moment
+    arms."""
+    from mrsolve.models.osim import read_osim
+    from mrsolve.ocp.batch import spanning_muscles
+    from mrsolve.ocp.examples import example
+    from mrsolve.ocp.problem import build_problem
+
+    spec = example(name).spec()
+    coords = tuple(c.removesuffix("_r") + f"_{side}" for c in spec.coordinates)
+    problem = build_problem(spec.with_(coordinates=coords))
+    assert spanning_muscles(read_osim(spec.model), coords) == problem.n_muscles
+
+
+@needs_data
+def test_largest_trials_are_submitted_first():
+    rajagopal = DATA / "rajagopal2016"
+    big = {
+        "model": str(rajagopal / "subject_scaled_walk.osim"),
+        "ik": str(rajagopal / "ik_walk.mot"),
+        "loads": str(rajagopal / "grf_walk.xml"),
+        "coordinates": ["knee_angle_r", "ankle_angle_r"],
+    }
+    tables = [
+        {"name": "small_1"},
+        {"name": "big", **big},
+        {"name": "small_2"},
+        {"name": "small_many_intervals", "intervals": 1000},
+        {"name": "big_few_muscles", **big, "muscles": ["soleus_r"]},
+    ]
+    trials = make_trials(tables, gait_defaults())
+    order = [t.name for t in batch._largest_first(trials)]
+    # 9 muscles x 1000 intervals, 22 x 10, 9 x 10 (twice, in the batch's order), 1 x 10.
+    assert order == ["small_many_intervals", "big", "small_1", "small_2", "big_few_muscles"]
