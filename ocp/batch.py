@@ -35,7 +35,9 @@ cannot take, a missing file) is an :class:`InvalidTrial`, recorded as failed
 with its one-line error while the others run. :func:`run_batch` then solves
 the valid ones on a ``LocalCluster`` of single-threaded worker processes, or
 on the workers of an existing scheduler; both go through one
-:class:`distributed.Client`. Its output folder holds
+:class:`distributed.Client`, which gets the largest problems first (so that
+no long trial starts last while the other workers idle). Its output folder
+holds
 
 - ``<trial>/``: each trial's results as ``mrsolve solve`` writes them
   (:mod:`mrsolve.ocp.output`), with a ``"batch"`` entry in its
@@ -50,15 +52,17 @@ place), so an interrupted batch leaves no half-written trial folder, and
 workers need not share the client's file system for their results (only
 for the inputs, which they read by absolute path). Re-running skips the
 trials whose folder is complete (its ``summary.json`` records the same
-problem, settings and input files); ``force=True`` redoes them.
+problem, settings and input files: model, motion, loads or inverse dynamics,
+not the data file a loads ``.xml`` names); ``force=True`` redoes them.
 
 Each worker process keeps the motions it has loaded (model read, Pinocchio
 skeleton built, coordinates checked) keyed by the files' paths, sizes and
 modification times, so the trials of one model and motion on a worker read
 and build them once (:func:`cached_motion`). IPOPT's linear solver MUMPS
-uses a threaded BLAS that busy-waits: two solves with the default threads
-on two cores take 1.7 times as long as one alone, so the workers run with
-one BLAS/OpenMP thread (:data:`WORKER_ENV`) and one task at a time.
+uses a threaded BLAS that busy-waits: two gait2392 solves at once with the
+default threads on two cores took 13.0 s each against 7.7 s for one alone
+(and 7.7 s each with one thread), so the workers run with one BLAS/OpenMP
+thread (:data:`WORKER_ENV`) and one task at a time.
 
 dask is imported only when a batch runs; the rest of mrsolve does not need
 it (``pip install "mrsolve[batch]"``).
@@ -1129,6 +1133,9 @@ def run_batch(
         progress: A callable given a :class:`BatchStatus` whenever a trial
             finishes and every second; True: a :class:`ProgressBar` on
             stdout; False: none.
+
+    The local workers are spawned processes: a script calling this must do
+    so under ``if __name__ == "__main__":``.
 
     Raises:
         DataFileError: `out` is a file or a folder of something else, or

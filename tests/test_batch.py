@@ -398,3 +398,14 @@ def test_largest_trials_are_submitted_first():
     order = [t.name for t in batch._largest_first(trials)]
     # 9 muscles x 1000 intervals, 22 x 10, 9 x 10 (twice, in the batch's order), 1 x 10.
     assert order == ["small_many_intervals", "big", "small_1", "small_2", "big_few_muscles"]
+
+
+@needs_data
+def test_one_batch_at_a_time_writes_a_folder(tmp_path):
+    trials = make_trials([{"name": "a"}], gait_defaults())
+    out = tmp_path / "out"
+    out.mkdir()
+    with batch._locked(out):  # another batch is running there
+        with pytest.raises(DataFileError, match="another mrsolve batch is writing this folder"):
+            run_batch(trials, out, progress=False)
+    assert os.listdir(out) == [".batch.lock"]
