@@ -51,6 +51,8 @@ BAD = [
     # Invalid before any work: a key that is no solve option.
     {"name": "typo", "formulaton": 4},
 ]
+#: Stopped by IPOPT far from the optimum: a failed solve, with its folder.
+STOPPED = {"name": "stopped", "t0": 0.618, "t1": 1.853, "max-iterations": 3}
 
 
 class Recorder:
@@ -85,12 +87,13 @@ def _check_summary(out: Path, report, names) -> list[dict]:
 
 @needs_data
 def test_local_cluster_two_workers(tmp_path):
-    path = write_batch(tmp_path, gait_defaults(), GOOD + BAD)
-    trials = make_trials(GOOD + BAD, gait_defaults())
+    tables = [*GOOD, *BAD, STOPPED]
+    path = write_batch(tmp_path, gait_defaults(), tables)
+    trials = make_trials(tables, gait_defaults())
     out = tmp_path / "out"
     progress = Recorder()
     report = run_batch(trials, out, workers=2, progress=progress)
-    names = [t["name"] for t in GOOD + BAD]
+    names = [t["name"] for t in tables]
     rows = _check_summary(out, report, names)
     assert report.workers == 2
     by = {r.trial: r for r in report.rows}
@@ -107,6 +110,10 @@ def test_local_cluster_two_workers(tmp_path):
     assert by["typo"].status == "failed" and "did you mean 'formulation'" in by["typo"].error
     assert not (out / "outside").exists() and not (out / "typo").exists()
     assert rows[names.index("outside")]["error"] == by["outside"].error
+    stopped = by["stopped"]
+    assert stopped.status == "failed" and stopped.ipopt_status == "Maximum_Iterations_Exceeded"
+    assert stopped.error.startswith("IPOPT: Maximum_Iterations_Exceeded; worst: ")
+    assert not read_result(out / "stopped").converged  # its folder, with the last iterate
     # Both workers solved, and each loaded the model and motion at most once.
     solved = [r for r in report.rows if r.worker]
     assert len({r.worker for r in solved}) == 2
@@ -116,20 +123,21 @@ def test_local_cluster_two_workers(tmp_path):
     for s in progress.statuses:
         assert s.ok + s.failed + s.running + s.queued == s.total and s.running <= 2
     last = progress.statuses[-1]
-    assert last.complete and (last.ok, last.failed) == (4, 2)
+    assert last.complete and (last.ok, last.failed) == (4, 3)
     # The worker solved the problem this process solves.
     spec = trials[0].spec
     here = solve(build_problem(spec), intervals=10, options=SolverOptions(verbose=False))
     assert by["cycle"].objective == pytest.approx(here.objective, rel=OBJECTIVE_RTOL)
 
-    # Re-run: the complete trials are skipped (no cluster for them), the
-    # failed ones tried again; --force redoes one.
+    # Re-run: the complete trials are skipped (no cluster for them), also the
+    # one IPOPT stopped; those that failed without results are tried again;
+    # --force redoes one.
     again = run_batch(make_trials(GOOD[:2], gait_defaults()), out, progress=False)
     assert again.reused == 2 and again.workers == 0
     assert [r.objective for r in again.rows] == [by["cycle"].objective, by["early"].objective]
     assert main(["batch", str(path), "--out", str(out), "--workers", "2"]) == 1
     redone = json.loads((out / "summary.json").read_text())["rows"]
-    assert [r["reused"] for r in redone] == [True] * 4 + [False] * 2
+    assert [r["reused"] for r in redone] == [True] * 4 + [False] * 2 + [True]
     forced = run_batch(
         make_trials(GOOD[:1], gait_defaults()), out, workers=1, force=True, progress=False
     )
