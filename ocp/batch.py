@@ -7,7 +7,8 @@ Their keys are ``name`` (the trial's folder under the output folder) and
 ``loads`` or ``id``, ``t0``, ``t1``, ``coordinates`` as a list,
 ``formulation = 4``, ``min-activation`` or ``min_activation``, ``whole =
 true``, ``bound = {tendon_force = [0, 3]}``, ...); a trial's keys override
-the defaults, and relative file names are relative to the batch file. The
+the defaults (an empty string unsets a default file: ``loads = ""`` beside
+``id = ...``), and relative file names are relative to the batch file. The
 options are parsed by the solve command's own argument definitions
 (:mod:`mrsolve.ocp.commands`), so a trial means what the same
 ``mrsolve solve`` command line means::
@@ -386,7 +387,7 @@ def make_trial(
     """
     name = options.get("name")
     _check_name(name)
-    merged = _normalized(name, {k: v for k, v in (defaults or {}).items()}, "in [defaults]")
+    merged = _normalized(name, dict(defaults or {}), "in [defaults]")
     merged.update(_normalized(name, {k: v for k, v in options.items() if k != "name"}, "its own"))
     missing = [k for k in ("model", "ik", "coordinates") if k not in merged]
     if missing:
@@ -405,8 +406,6 @@ def make_trial(
         settings = SolveSettings(
             a.formulation, a.transcription, a.intervals, a.degree, a.guess, options_
         )
-    except TrialError:
-        raise
     except MrsolveError as e:
         raise TrialError(name, str(e)) from None
     for key, attr in (("model", "model"), ("ik", "motion"), ("loads", "loads"), ("id", "id_file")):
@@ -637,18 +636,17 @@ def solve_trial(trial: Trial) -> TrialOutcome:
     :func:`cached_motion`, its problem, IPOPT, its files written to a
     temporary folder and returned. An error (bad input, a bug) is returned
     as a failed row, never raised."""
-    started, cpu = time.perf_counter(), time.process_time()
+    started, cpu0 = time.perf_counter(), time.process_time()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     base = {"trial": trial.name, "worker": worker}
     with _SOLVING, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            motion, cached = cached_motion(trial.spec)
-            base["motion_cached"] = cached
-            problem = build_problem(trial.spec, motion)
+            inputs = _inputs(trial.spec)  # before reading them
+            motion, base["motion_cached"] = cached_motion(trial.spec)
             s = trial.settings
             sol = solve(
-                problem,
+                build_problem(trial.spec, motion),
                 formulation=s.formulation,
                 transcription=s.transcription,
                 intervals=s.intervals,
@@ -656,15 +654,17 @@ def solve_trial(trial: Trial) -> TrialOutcome:
                 guess=s.guess,
                 options=s.options,
             )
-            wall, cpu = time.perf_counter() - started, time.process_time() - cpu
-            record = {
-                "trial": trial.name,
-                "settings": s.to_dict(),
-                "inputs": _inputs(trial.spec),
-                "worker": worker,
-                "wall_seconds": round(wall, 4),
-                "cpu_seconds": round(cpu, 4),
+            error = ""
+            if not sol.converged:
+                worst = sol.diagnosis.lines(1)
+                error = f"IPOPT: {sol.status}" + (f"; worst: {worst[0]}" if worst else "")
+            reserve = float(abs(sol.reserves).max()) if sol.times.size else 0.0
+            times = {
+                "wall_seconds": round(time.perf_counter() - started, 4),
+                "cpu_seconds": round(time.process_time() - cpu0, 4),
             }
+            record = {"trial": trial.name, "settings": s.to_dict(), "inputs": inputs}
+            record |= {"worker": worker, **times}
             with tempfile.TemporaryDirectory(prefix="mrsolve-trial-") as tmp:
                 folder = Path(tmp) / trial.name
                 written = write_solution(folder, sol, extra={"batch": record})
@@ -675,27 +675,23 @@ def solve_trial(trial: Trial) -> TrialOutcome:
                 status="failed",
                 error=_error_text(e),
                 wall_seconds=round(time.perf_counter() - started, 4),
+                cpu_seconds=round(time.process_time() - cpu0, 4),
                 warnings=notes,
                 **base,
             )
             return TrialOutcome(row)
         notes = tuple(dict.fromkeys([*_thread_warnings(), *(_one_line(w.message) for w in caught)]))
-    error = ""
-    if not sol.converged:
-        worst = sol.diagnosis.lines(1)
-        error = _one_line(f"IPOPT: {sol.status}" + (f"; worst: {worst[0]}" if worst else ""))
     row = TrialRow(
         status="ok" if sol.converged else "failed",
         objective=float(sol.objective),
         iterations=int(sol.iterations),
-        max_reserve=float(abs(sol.reserves).max()) if sol.times.size else 0.0,
+        max_reserve=reserve,
         build_seconds=round(sol.build_seconds, 4),
         solve_seconds=round(sol.solve_seconds, 4),
-        wall_seconds=round(wall, 4),
-        cpu_seconds=round(cpu, 4),
         ipopt_status=sol.status,
-        error=error,
+        error=_one_line(error),
         warnings=notes,
+        **times,
         **base,
     )
     return TrialOutcome(row, files)
