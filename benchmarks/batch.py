@@ -164,23 +164,28 @@ def main(argv: list[str] | None = None) -> int:
     def per_minute(seconds: float) -> float:
         return 60.0 * len(trials) / seconds
 
+    def cores(report, seconds: float) -> float:
+        return sum(r.cpu_seconds for r in report.rows if r.cpu_seconds is not None) / seconds
+
     figures = [
         "",
-        "| run | workers | wall [s] | trials per minute | CPU of other processes [core-s] |",
-        "|---|---|---|---|---|",
+        "| run | workers | wall [s] | trials per minute | cores the trials used | "
+        "CPU of other processes [core-s] |",
+        "|---|---|---|---|---|---|",
         f"| serial | 1 | {serial_s:.1f} | {per_minute(serial_s):.1f} | "
-        f"{serial_other:.0f} of {serial_total:.0f} |",
+        f"{cores(serial, serial_s):.2f} | {serial_other:.0f} of {serial_total:.0f} |",
         f"| parallel | {parallel.workers} | {parallel_s:.1f} | {per_minute(parallel_s):.1f} | "
-        f"{parallel_other:.0f} of {parallel_total:.0f} |",
+        f"{cores(parallel, parallel_s):.2f} | {parallel_other:.0f} of {parallel_total:.0f} |",
         "",
         f"**speedup {speedup:.2f}** (target 1.8); the serial run's trials took {work:.1f} s on "
         f"their worker (the rest of its wall time, {serial_s - work:.1f} s, is the cluster's "
         "start and stop and the client's writing); largest relative difference of the "
         f"objectives between the two runs {diff:.1e}; in the parallel run the workers loaded "
         f"{len(MODELS)} motions {sum(loads.values())} times, at most {max(loads.values())} time(s) "
-        "the same one on one worker. CPU of other processes: the machine's busy time "
-        "less the trials' own (the cluster, the client, and whatever else runs here), of "
-        "the cores' time over the run.",
+        "the same one on one worker. Cores the trials used: their workers' CPU time over the "
+        "wall time. CPU of other processes: the machine's busy time less the trials' own "
+        "(the cluster, the client, and whatever else runs here), of the cores' time over "
+        "the run.",
     ]
     failed = [f"{r.trial}: {r.error}" for r in serial.rows if r.status != "ok"]
     if failed:
