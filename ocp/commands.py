@@ -866,7 +866,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_batch(sub)
 
 
-# ---- mrsolve batch (ocp/batch.py) ---------------------------------------------------
+# ---- mrsolve batch (ocp/batch/) -----------------------------------------------------
 
 
 def _batch(a: argparse.Namespace) -> int:

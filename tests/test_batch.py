@@ -17,7 +17,6 @@ from pathlib import Path
 
 import pytest
 from mrsolve.models.exceptions import DataFileError, MrsolveError
-from mrsolve.ocp import batch
 from mrsolve.ocp.batch import (
     BatchStatus,
     InvalidTrial,
@@ -30,6 +29,8 @@ from mrsolve.ocp.batch import (
     run_batch,
     solve_trial,
 )
+from mrsolve.ocp.batch.folder import _locked, _store
+from mrsolve.ocp.batch.order import _largest_first
 from mrsolve.ocp.commands import _spec
 from mrsolve.viz.cli import build_parser, main
 from shared_data import DATA, needs_data
@@ -339,7 +340,7 @@ def test_trial_folder_completeness_decides_the_rerun(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     assert completed_row(out, trial) is None
-    batch._store(out, first)
+    _store(out, first)
     row = completed_row(out, trial)
     assert row is not None and row.reused and row.status == "ok"
     assert row.objective == first.row.objective and row.iterations == first.row.iterations
@@ -395,7 +396,7 @@ def test_largest_trials_are_submitted_first():
         {"name": "big_few_muscles", **big, "muscles": ["soleus_r"]},
     ]
     trials = make_trials(tables, gait_defaults())
-    order = [t.name for t in batch._largest_first(trials)]
+    order = [t.name for t in _largest_first(trials)]
     # 9 muscles x 1000 intervals, 22 x 10, 9 x 10 (twice, in the batch's order), 1 x 10.
     assert order == ["small_many_intervals", "big", "small_1", "small_2", "big_few_muscles"]
 
@@ -405,7 +406,7 @@ def test_one_batch_at_a_time_writes_a_folder(tmp_path):
     trials = make_trials([{"name": "a"}], gait_defaults())
     out = tmp_path / "out"
     out.mkdir()
-    with batch._locked(out):  # another batch is running there
+    with _locked(out):  # another batch is running there
         with pytest.raises(DataFileError, match="another mrsolve batch is writing this folder"):
             run_batch(trials, out, progress=False)
     assert os.listdir(out) == [".batch.lock"]
@@ -445,7 +446,7 @@ def test_an_estimating_trial_keeps_its_parameters_and_estimated_model(tmp_path):
     assert outcome.row.status == "ok", outcome.row.error
     out = tmp_path / "out"
     out.mkdir()
-    batch._store(out, outcome)
+    _store(out, outcome)
     summary = json.loads((out / "us" / "summary.json").read_text())
     (row,) = summary["parameters"]
     assert (row["muscle"], row["parameter"]) == ("med_gas_l", "l_M0")
