@@ -42,6 +42,7 @@ from .equilibrium import (
     fiber_length_from_tendon_length,
     rigid_tendon_forces,
     rigid_tendon_kinematics,
+    steady_tendon_force,
     tendon_force_from_fiber_length,
     tendon_length_from_fiber_length,
 )
@@ -78,6 +79,7 @@ __all__ = [
     "MuscleParameters",
     # equilibrium
     "TENDON_FORCE_SCALE",
+    "steady_tendon_force",
     "cos_pennation",
     "fiber_length_from_tendon_length",
     "tendon_length_from_fiber_length",

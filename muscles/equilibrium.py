@@ -26,6 +26,8 @@ in, CasADi out.
 
 from __future__ import annotations
 
+import numpy as np
+
 from .backend import Value, as_value, clip, sqrt
 from .curves import (
     CurveSet,
@@ -53,6 +55,7 @@ __all__ = [
     "rigid_tendon_kinematics",
     "rigid_tendon_forces",
     "slack_tendon",
+    "steady_tendon_force",
 ]
 
 #: s_F of eq. 14: dFT~/dt = s_F u_F [1/s].
@@ -334,3 +337,41 @@ def rigid_tendon_forces(params: MuscleParameters, lMT: Value, vMT: Value) -> tup
     if (params.fiber_damping > 0).any():
         passive = passive + params.fiber_damping * vM * cos
     return params.F_M0 * active, params.F_M0 * passive
+
+
+def steady_tendon_force(
+    params: MuscleParameters,
+    a: np.ndarray,
+    lMT: np.ndarray,
+    vMT: np.ndarray,
+    bounds: tuple[float, float],
+    iterations: int = 60,
+) -> np.ndarray:
+    """Normalized tendon force FT~ [-] at which the fiber, at activation a
+    [-], balances the tendon while the tendon keeps its length (v_T = 0:
+    the fiber takes all of v_MT [m/s]; l_MT in [m]): the compliant-tendon
+    counterpart of :func:`rigid_tendon_forces`, a start for the contraction
+    state consistent with the explicit dynamics (f1 and f2 stay finite
+    there). Found by bisection within `bounds` (min, max FT~); where the
+    fiber pulls less than the lower bound even there (a fiber too short for
+    its passive force) or the tendon is slack (:func:`slack_tendon`), the
+    lower bound; where it pulls
+    more than the upper bound, the upper bound. NumPy only; arrays broadcast
+    as the other functions'.
+    """
+    lo, hi = (float(b) for b in bounds)
+    a, lMT, vMT = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (a, lMT, vMT)))
+
+    def surplus(FT):  # fiber force along the tendon minus FT~, NaN as "too short"
+        lM, cos = _from_tendon_length(params, tendon_force_length_inverse(FT, params.curves), lMT)
+        vM = _fiber_velocity_from_tendon(params, vMT, 0.0, cos)
+        return np.nan_to_num(_residual(params, a, lM, vM, cos, FT, True), nan=-np.inf)
+
+    low, high = np.full(a.shape, lo), np.full(a.shape, hi)
+    for _ in range(iterations):
+        mid = 0.5 * (low + high)
+        pulls = surplus(mid) > 0
+        low, high = np.where(pulls, mid, low), np.where(pulls, high, mid)
+    FT = np.where(surplus(np.full(a.shape, lo)) <= 0, lo, 0.5 * (low + high))
+    FT = np.where(surplus(np.full(a.shape, hi)) >= 0, hi, FT)
+    return np.where(slack_tendon(params, lMT), lo, FT)

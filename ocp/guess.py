@@ -11,10 +11,15 @@
   2000; formulation 2 on the simple model converges, which from the paper's
   guess it does not). For formulations 1 and 3 the two are the same.
 - ``hot``: activations from static optimization (rigid tendon) on the state
-  grid; tendon forces from the static muscle forces; fiber lengths
-  consistent with those tendon forces through the Hill equilibrium; u_F and
-  u_v from their time derivatives; excitations equal to the activations;
-  reserves from static optimization.
+  grid; tendon forces in the Hill equilibrium with those activations and
+  the compliant tendon, the fiber taking all of the muscle-tendon velocity
+  (:func:`~mrsolve.muscles.equilibrium.steady_tendon_force`; the static
+  muscle forces themselves put gait2392's stretched rect_fem_r and tfl_r
+  at the tendon force bound, where the explicit formulations' fiber
+  velocities are ~1e121 and IPOPT never recovers); fiber lengths
+  consistent with those tendon forces; u_F and u_v from their time
+  derivatives; excitations equal to the activations; reserves from static
+  optimization.
 """
 
 from __future__ import annotations
@@ -64,9 +69,13 @@ def initial_guess(t, name: str) -> np.ndarray:
 
         so = static_optimization(p, t.state_times)
         a = so.activations.T  # (M, ns)
-        ft = (so.tendon_forces / p.muscles.F_M0).T
-        lmt = p.data.sample(t.state_times).length.T
-        lm = np.asarray(equilibrium.fiber_length_from_tendon_force(p.muscles, ft.T, lmt.T)).T
+        data = p.data.sample(t.state_times)
+        a_min = max(p.bounds.activation[0], 0.0)
+        ft = equilibrium.steady_tendon_force(
+            p.muscles, np.maximum(a.T, a_min), data.length, data.velocity, p.bounds.tendon_force
+        )
+        lm = np.asarray(equilibrium.fiber_length_from_tendon_force(p.muscles, ft, data.length)).T
+        ft = ft.T
         ci = t.transcription.control_state_index()
         states = {"activation": a}
         controls = {"excitation": a[:, ci], "reserve": (so.reserves / p.max_reserve).T[:, ci]}

@@ -49,6 +49,7 @@ from mrsolve.muscles import (
     passive_force_length,
     rigid_tendon_forces,
     rigid_tendon_kinematics,
+    steady_tendon_force,
     tendon_force_from_fiber_length,
     tendon_force_length,
     tendon_force_length_derivative,
@@ -356,6 +357,42 @@ def test_rigid_tendon(curves: CurveSet) -> None:
     active, passive = rigid_tendon_forces(p, s["lMT"], s["vMT"])
     fiber = f4(p, s["a"], lM, vM, s["lMT"]) + p.F_M0 * tendon_force_length(1.0, curves)
     _close(s["a"] * active + passive, fiber, ROUNDTRIP_TOL)
+
+
+#: Bisection on the tendon force within [0, 5], 60 halvings (5 / 2^60 ~
+#: 4e-18); dF~T/dt multiplies the rounding of the fiber force's balance by
+#: the tendon stiffness over l_T^s [1/s].
+STEADY_TOL = 1e-10
+
+
+@pytest.mark.parametrize("curves", [PAPER, OPENSIM], ids=lambda c: c.name)
+def test_steady_tendon_force_keeps_the_tendon_still(curves: CurveSet) -> None:
+    """Within the bounds the fiber balances the tendon with the tendon not
+    lengthening: formulation 1's dF~T/dt is zero there, and formulation 2's
+    fiber velocity is all of v_MT along the fiber."""
+    p = _params(curves)
+    s = _states(p, 200)
+    FT = steady_tendon_force(p, s["a"], s["lMT"], s["vMT"], (0.0, 5.0))
+    inside = (FT > 0.0) & (FT < 5.0)
+    assert inside.mean() > 0.9
+    rate = np.asarray(f1(p, s["a"], FT, s["lMT"], s["vMT"]))
+    _close(np.where(inside, rate, 0.0), np.zeros_like(rate), STEADY_TOL)
+    lM = fiber_length_from_tendon_force(p, FT, s["lMT"])
+    vM = np.asarray(f2(p, s["a"], lM, s["lMT"])) * p.l_M0  # [m/s]
+    along = s["vMT"] * cos_pennation(p, lM)
+    _close(np.where(inside, vM, 0.0), np.where(inside, along, 0.0), STEADY_TOL)
+
+
+def test_steady_tendon_force_at_its_bounds() -> None:
+    """A slack unit gets the lower bound, a fiber pulling past the upper
+    bound the upper bound."""
+    p = _params()
+    a = np.full((2, 3), 0.5)
+    slack = 0.9 * p.l_Ts  # [m]: shorter than the tendon alone
+    stretched = p.l_Ts * 1.2 + p.l_M0 * 2.0  # [m]: a tendon at 20 % strain
+    lMT = np.stack([slack, stretched])
+    FT = steady_tendon_force(p, a, lMT, np.zeros((2, 3)), (0.0, 5.0))
+    assert (FT[0] == 0.0).all() and (FT[1] == 5.0).all()
 
 
 def test_dimensional_analysis() -> None:

@@ -19,10 +19,14 @@ OBJECTIVE_RTOL = 1e-5
 
 #: (minimum activation, formulation, guess) -> optimal value [s], measured
 #: by benchmarks/paper_tables.py (formulation 2 does not converge from the
-#: arbitrary guess, as in the paper: tests/test_ocp.py).
+#: arbitrary guess, as in the paper: tests/test_ocp.py). Formulation 2 has
+#: more than one local optimum here: from the hot start of static
+#: optimization's muscle forces it reached 0.28821275, from the steady
+#: tendon forces of today's hot start 0.28830413 (both to 1e-8 at
+#: tolerance 1e-9).
 PINNED = {
     (0.01, 1, "hot"): 0.32256281,
-    (0.01, 2, "hot"): 0.28821275,
+    (0.01, 2, "hot"): 0.28830413,
     (0.01, 3, "hot"): 0.32272482,
     (0.01, 3, "arbitrary"): 0.32272482,
     (0.01, 4, "hot"): 0.28841431,
