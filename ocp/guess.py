@@ -28,7 +28,7 @@ import numpy as np
 from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import equilibrium
 
-__all__ = ["initial_guess", "initial_parameters", "start_from", "GUESSES"]
+__all__ = ["initial_guess", "initial_parameters", "GUESSES"]
 
 GUESSES = ("arbitrary", "hot", "paper")
 
@@ -102,29 +102,3 @@ def initial_parameters(t) -> np.ndarray:
     return np.clip(
         np.ones(t.layout.n_theta), t.lbx[t.layout.theta_slice], t.ubx[t.layout.theta_slice]
     )
-
-
-def start_from(t, solution) -> np.ndarray:
-    """The NLP start of `t` from the solution of the same problem without
-    its measured data (its states and controls, on the same grids): EMG
-    scale factors fitted to that solution's activations by least squares
-    (s = sum a e_EMG / sum e_EMG^2 over the control points, within the
-    scale bounds), parameter factors 1."""
-    layout = t.layout
-    if solution.layout.nx != layout.nx or solution.layout.nu != layout.nu:
-        raise ValueError("the solution's states and controls differ from the problem's")
-    x, u = solution.layout.split(solution.w)
-    theta = initial_parameters(t)
-    p = t.problem
-    if p.emg is not None:
-        ci = t.transcription.control_state_index()
-        a = x[layout.x.rows("activation")][p.emg.muscles][:, ci]  # (E, nc)
-        envelope = p.emg.sample(t.control_times)[:, p.emg.channel_of].T  # (E, nc)
-        rows = layout.theta.rows("emg_scale")
-        lo, hi = p.emg.spec.scale
-        for k in range(len(p.emg.channels)):
-            mine = p.emg.channel_of == k
-            num = float((a[mine] * envelope[mine]).sum())
-            den = float((envelope[mine] ** 2).sum())
-            theta[rows.start + k] = np.clip(num / den if den > 0 else 1.0, lo, hi)
-    return np.clip(layout.join(x, u, theta), t.lbx, t.ubx)
