@@ -355,9 +355,8 @@ def steady_tendon_force(
     there). Found by bisection within `bounds` (min, max FT~); where the
     fiber pulls less than the lower bound even there (a fiber too short for
     its passive force) or the tendon is slack (:func:`slack_tendon`), the
-    lower bound; where it pulls
-    more than the upper bound, the upper bound. NumPy only; arrays broadcast
-    as the other functions'.
+    lower bound; where it pulls more than the upper bound, the upper bound.
+    NumPy only; arrays broadcast as the other functions'.
     """
     lo, hi = (float(b) for b in bounds)
     a, lMT, vMT = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (a, lMT, vMT)))
