@@ -65,7 +65,7 @@ def _spec_fields(a: argparse.Namespace) -> dict:
     }
 
 
-def _spec(a: argparse.Namespace):
+def problem_spec(a: argparse.Namespace):
     """The problem spec of the solve/static/run arguments."""
     common = _spec_fields(a)
     if getattr(a, "example", None):
@@ -175,7 +175,9 @@ def _describe(problem, quiet: bool = False) -> None:
         print(line)
 
 
-def _solver_options(a: argparse.Namespace, **changes):
+def solver_options(a: argparse.Namespace, **changes):
+    """The SolverOptions of the parsed solver options (IPOPT tolerance,
+    iterations, linear solver, ...), with `changes` on top."""
     from .solver import SolverOptions
 
     return SolverOptions(
@@ -275,7 +277,7 @@ def _run_study(a: argparse.Namespace, study, default_out: Path) -> int:
     if a.formulation is not None:
         study = replace(study, formulation=a.formulation)
     study = replace(study, guess=a.guess)
-    options = _solver_options(a, verbose=False, infeasible=a.infeasible)
+    options = solver_options(a, verbose=False, infeasible=a.infeasible)
 
     def progress(line: str) -> None:
         if not a.quiet:
@@ -318,7 +320,7 @@ def _from_markers(a: argparse.Namespace, trial) -> int:
     out = check_output_folder(output_folder(a.out, Path("out") / name))
     spec = _spec_fields(a)
     spec.pop("cutoff_hz")  # the trial's, for inverse dynamics and the problem alike
-    options = _solver_options(
+    options = solver_options(
         a,
         verbose=False,
         decompose=not a.whole,
@@ -365,13 +367,13 @@ def _solve(a: argparse.Namespace) -> int:
     started = time.perf_counter()
     out = output_folder(a.out, Path("out") / (getattr(a, "example", None) or "solve"))
     check_output_folder(out)
-    spec = _spec(a)
+    spec = problem_spec(a)
     if a.formulation is None:
         from .examples import example
 
         a.formulation = example(a.example).formulation if a.example else 3
     tr = make(a.transcription, a.intervals, a.degree)
-    options = _solver_options(
+    options = solver_options(
         a,
         verbose=not a.quiet,
         decompose=not a.whole,
@@ -445,7 +447,7 @@ def _static(a: argparse.Namespace) -> int:
     started = time.perf_counter()
     name = (getattr(a, "example", None) or "static") + "_static"
     out = check_output_folder(output_folder(a.out, Path("out") / name))
-    spec = _spec(a)
+    spec = problem_spec(a)
     if spec.informed:
         raise UsageError(
             "static optimization takes no --emg, --us or --estimate (use mrsolve solve)"
@@ -580,7 +582,12 @@ def _from_markers_files(a: argparse.Namespace) -> int:
     return _from_markers(a, trial)
 
 
-def _problem_args(p: argparse.ArgumentParser, example: bool | str) -> None:
+def add_problem_options(p: argparse.ArgumentParser, example: bool | str) -> None:
+    """The problem's options (files, window, coordinates, muscles, bounds,
+    weights, EMG, ultrasound, estimation) on parser `p`: the input files
+    when `example` is false, ``--example`` when it is true, the motion
+    capture files for ``"markers"``, none for ``"estimate"`` (that command
+    has its own). mrsolve batch reads its trials with these definitions."""
     if example == "markers":
         p.add_argument(
             "--scale-setup",
@@ -714,7 +721,8 @@ def _informed_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _solver_args(p: argparse.ArgumentParser) -> None:
+def add_solver_options(p: argparse.ArgumentParser) -> None:
+    """The formulation, transcription, guess and IPOPT options on parser `p`."""
     p.add_argument(
         "--formulation",
         type=int,
@@ -763,23 +771,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "solve", help="solve the muscle redundancy problem", formatter_class=defaults
     )
-    _problem_args(p, example=False)
-    _solver_args(p)
+    add_problem_options(p, example=False)
+    add_solver_options(p)
     add_flags(p)
     p.set_defaults(run=_solve, example=None)
 
     p = sub.add_parser(
         "static", help="static optimization (rigid tendon)", formatter_class=defaults
     )
-    _problem_args(p, example=False)
+    add_problem_options(p, example=False)
     add_flags(p)
     p.set_defaults(run=_static, example=None)
 
     p = sub.add_parser(
         "run", help="solve an example end to end from the shared data", formatter_class=defaults
     )
-    _problem_args(p, example=True)
-    _solver_args(p)
+    add_problem_options(p, example=True)
+    add_solver_options(p)
     p.add_argument(
         "--from-markers",
         action="store_true",
@@ -816,8 +824,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="ik=IK.mot,id=ID.sto,us=US.mot[,...]",
         help="a held-out trial (repeatable)",
     )
-    _problem_args(p, example="estimate")
-    _solver_args(p)
+    add_problem_options(p, example="estimate")
+    add_solver_options(p)
     add_flags(p)
     p.set_defaults(run=_estimate, example=None)
 
@@ -830,8 +838,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(scale/, ik/, id/, solve/) and summary.json with each stage's time.",
         formatter_class=defaults,
     )
-    _problem_args(p, example="markers")
-    _solver_args(p)
+    add_problem_options(p, example="markers")
+    add_solver_options(p)
     add_flags(p)
     p.set_defaults(run=_from_markers_files, example=None)
 

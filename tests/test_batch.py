@@ -31,7 +31,7 @@ from mrsolve.ocp.batch import (
 )
 from mrsolve.ocp.batch.folder import _locked, _store
 from mrsolve.ocp.batch.order import _largest_first
-from mrsolve.ocp.commands import _spec
+from mrsolve.ocp.commands import problem_spec
 from mrsolve.viz.cli import build_parser, main
 from shared_data import DATA, needs_data
 
@@ -146,8 +146,8 @@ def test_trial_keys_mean_what_solve_options_mean(tmp_path):
             "--tolerance=1e-5",
         ]
     )
-    assert a.spec == _spec(ea).resolved()
-    assert b.spec == _spec(eb).resolved()
+    assert a.spec == problem_spec(ea).resolved()
+    assert b.spec == problem_spec(eb).resolved()
     assert Path(a.spec.model).is_absolute() and Path(a.spec.model).is_file()
     assert (a.settings.formulation, a.settings.intervals) == (4, 100)
     assert (b.settings.formulation, b.settings.intervals) == (3, 20)

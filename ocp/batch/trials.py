@@ -16,7 +16,7 @@ from pathlib import Path
 from mrsolve.models.commandline import add_flags
 from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 
-from ..commands import _problem_args, _solver_args, _solver_options, _spec
+from ..commands import add_problem_options, add_solver_options, problem_spec, solver_options
 from ..guess import GUESSES
 from ..output import SUMMARY
 from ..problem import ProblemSpec
@@ -147,8 +147,8 @@ class _TrialParser(argparse.ArgumentParser):
 @cache
 def _parser() -> _TrialParser:
     p = _TrialParser(prog="mrsolve batch trial", add_help=False)
-    _problem_args(p, example=False)
-    _solver_args(p)
+    add_problem_options(p, example=False)
+    add_solver_options(p)
     add_flags(p)
     return p
 
@@ -251,8 +251,8 @@ def make_trial(
     try:
         a = _parser().parse_args(argv)
         a.example = None
-        spec = _spec(a)
-        options_ = _solver_options(a, verbose=False, decompose=not a.whole, infeasible=a.infeasible)
+        spec = problem_spec(a)
+        options_ = solver_options(a, verbose=False, decompose=not a.whole, infeasible=a.infeasible)
         settings = SolveSettings(
             a.formulation or 3, a.transcription, a.intervals, a.degree, a.guess, options_
         )
