@@ -14,6 +14,7 @@ the arbitrary guess). Tables 3 and 4 repeat formulations 3 and 4 with
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -141,6 +142,23 @@ def markdown(key, rows) -> str:
     return "\n".join(lines) + "\n"
 
 
+def environment() -> str:
+    """The versions and thread settings the figures depend on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def v(name):
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "-"
+
+    threads = os.environ.get("OMP_NUM_THREADS", "unset")
+    return (
+        f"casadi {v('casadi')}, pin {v('pin')}, numpy {v('numpy')}, {os.cpu_count()} cores, "
+        f"OMP_NUM_THREADS {threads}"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", default="gait10dof18musc,gait2392")
@@ -152,6 +170,10 @@ def main() -> None:
         "# The paper's tables, reproduced by mrsolve\n",
         "CPU time: wall time of build + solve on this machine; the paper's in parentheses "
         "(GPOPS-II, MATLAB, 2016 hardware).\n",
+        f"Environment: {environment()}. Formulation 4 from the paper's arbitrary guess on the "
+        "complex model starts with constraint values of ~1e12; its iteration count then "
+        "depends on rounding (BLAS threads, CasADi build): measured 164 to 1362 for the same "
+        "code and iterates otherwise identical.\n",
     ]
     for name in a.models.split(","):
         for a_min, forms in ((0.01, (1, 2, 3, 4)), (0.0, (3, 4))):
