@@ -130,7 +130,8 @@ def time_mrsolve(data: Path, repeats: int, case: str) -> dict[str, Any]:
     r["read_osim"], model = best_of(lambda: read_osim(data / MODEL), repeats)
     r["skeleton"], skel = best_of(lambda: Skeleton.from_model(model), repeats)
     r["load"] = r["read_osim"] + r["skeleton"]
-    motion = Motion(model, skel, table, coordinate_values(model, table))
+    motion = Motion(model, table, coordinate_values(model, table))
+    motion.skeleton  # built here, outside the geometry timings  # noqa: B018
     r["motion"] = motion
 
     r["geometry"], (geo, times) = best_of(lambda: geometry_tables(motion, T0, T1), repeats)

@@ -2,8 +2,12 @@
 gait10dof18musc` end to end, and where its time goes.
 
 A script, not a test. End to end: the command in a fresh process
-(``--repeats`` runs, median wall time), as a user runs it. Breakdown, in
-one fresh process per run (``python -c``), timed with ``perf_counter``:
+(``--repeats`` runs, median wall time), as a user runs it, with mrsolve's
+cache filled (the trial's geometry and the compiled NLP functions, which
+the first run of a trial and of a problem shape makes); and once with an
+empty cache (``MRSOLVE_CACHE`` a new folder: geometry computed, functions
+compiled). Breakdown, in one fresh process per run (``python -c``), timed
+with ``perf_counter``:
 
 - interpreter: ``python -c pass``;
 - imports: the modules the command loads (``mrsolve.viz.cli`` and what the
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import statistics
 import subprocess
@@ -65,9 +70,9 @@ print(json.dumps({"imports": t1 - t0, "problem": t2 - t1, "nlp": t3 - t2,
 """
 
 
-def _wall(argv: list[str]) -> float:
+def _wall(argv: list[str], env: dict | None = None) -> float:
     started = time.perf_counter()
-    subprocess.run(argv, check=True, capture_output=True)
+    subprocess.run(argv, check=True, capture_output=True, env=env)
     return time.perf_counter() - started
 
 
@@ -79,8 +84,9 @@ def main() -> None:
         out = f"{tmp}/run"
         script = shutil.which("mrsolve")
         program = [script] if script else [sys.executable, "-m", "mrsolve.viz.cli"]
-        command = [*program, "run", "--example", "gait10dof18musc"]
-        end_to_end = [_wall([*command, "--out", out, "--quiet"]) for _ in range(a.repeats)]
+        command = [*program, "run", "--example", "gait10dof18musc", "--out", out, "--quiet"]
+        cold = _wall(command, os.environ | {"MRSOLVE_CACHE": f"{tmp}/empty_cache"})
+        end_to_end = [_wall(command) for _ in range(a.repeats)]
         interpreter = [_wall([sys.executable, "-c", "pass"]) for _ in range(a.repeats)]
         parts = []
         for k in range(a.repeats):
@@ -95,6 +101,7 @@ def main() -> None:
     total = statistics.median(end_to_end)
     print(f"mrsolve run --example gait10dof18musc, {a.repeats} runs, medians [s]:")
     print(f"  end to end (fresh process): {total:.3f}")
+    print(f"  (first run, empty cache:    {cold:.3f})")
     print(f"  interpreter start:          {statistics.median(interpreter):.3f}")
     for key in ("imports", "problem", "nlp", "ipopt", "output"):
         print(f"  {key + ':':27s} {median[key]:.3f}")

@@ -48,6 +48,7 @@ __all__ = [
     "ExternalForce",
     "ExternalLoads",
     "read_external_loads",
+    "loads_datafile",
     "identifier_columns",
     "evaluate_loads",
 ]
@@ -188,6 +189,40 @@ def identifier_columns(table: Table, identifier: str, datafile: str | None = Non
     )
 
 
+def _loads_element(p: Path) -> ET.Element:
+    """The ``<ExternalLoads>`` element of the xml `p`."""
+    if not p.is_file():
+        raise DataFileError(str(p), "file not found (expected an OpenSim ExternalLoads .xml)")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as exc:
+        raise DataFileError(str(p), f"not well-formed XML: {exc}") from None
+    loads_elem = root if root.tag == "ExternalLoads" else root.find("ExternalLoads")
+    if loads_elem is None:
+        raise DataFileError(
+            str(p),
+            f"no <ExternalLoads> element (root is <{root.tag}>); expected an OpenSim "
+            "ExternalLoads document",
+        )
+    return loads_elem
+
+
+def _datafile(p: Path, loads_elem: ET.Element) -> Path:
+    """The ``datafile`` of the ExternalLoads xml `p`, resolved against its folder."""
+    datafile = _text(loads_elem, "datafile")
+    if not datafile:
+        raise DataFileError(str(p), "no <datafile>; it names the .mot holding the load data")
+    data_path = Path(datafile)
+    return data_path if data_path.is_absolute() else p.parent / data_path
+
+
+def loads_datafile(path: str | os.PathLike[str]) -> Path:
+    """The data file an ExternalLoads xml reads its loads from (the xml is
+    parsed, the data file not read)."""
+    p = Path(path)
+    return _datafile(p, _loads_element(p))
+
+
 def read_external_loads(path: str | os.PathLike[str]) -> ExternalLoads:
     """Read an ExternalLoads ``.xml`` and its ``datafile``.
 
@@ -204,19 +239,7 @@ def read_external_loads(path: str | os.PathLike[str]) -> ExternalLoads:
             columns of it.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected an OpenSim ExternalLoads .xml)")
-    try:
-        root = ET.parse(p).getroot()
-    except ET.ParseError as exc:
-        raise DataFileError(str(p), f"not well-formed XML: {exc}") from None
-    loads_elem = root if root.tag == "ExternalLoads" else root.find("ExternalLoads")
-    if loads_elem is None:
-        raise DataFileError(
-            str(p),
-            f"no <ExternalLoads> element (root is <{root.tag}>); expected an OpenSim "
-            "ExternalLoads document",
-        )
+    loads_elem = _loads_element(p)
     objects = loads_elem.find("objects")
     force_elems = [] if objects is None else objects.findall("ExternalForce")
     if objects is not None and not force_elems and objects.find("PrescribedForce") is not None:
@@ -262,12 +285,7 @@ def read_external_loads(path: str | os.PathLike[str]) -> ExternalLoads:
                 "force_identifier; a point only makes sense with a force",
             )
 
-    datafile = _text(loads_elem, "datafile")
-    if not datafile:
-        raise DataFileError(str(p), "no <datafile>; it names the .mot holding the load data")
-    data_path = Path(datafile)
-    if not data_path.is_absolute():
-        data_path = p.parent / data_path
+    data_path = _datafile(p, loads_elem)
     table = read_table(data_path)
 
     kin_file = _text(loads_elem, "external_loads_model_kinematics_file")

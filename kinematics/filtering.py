@@ -49,7 +49,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from mrsolve.models.exceptions import OptionError
-from scipy.interpolate import make_interp_spline
 
 from .storage import Table
 
@@ -114,6 +113,10 @@ class NaturalSpline:
         self.degree = degree
         self.x = x
         self._m = m
+        # Fitting needs SciPy's interpolation (0.4 s to import); a solve
+        # whose geometry is cached never fits.
+        from scipy.interpolate import make_interp_spline
+
         self._b = make_interp_spline(x, y, k=degree, bc_type=bc, axis=0)
         # Derivatives 0 .. m-1 at the ends, for the natural extension.
         self._ends = [

@@ -7,20 +7,31 @@ coordinate the file does not name keeps its default value, unless a
 coordinate coupler sets it from its independent coordinate (as OpenSim's
 assembly of the pose does); a locked coordinate stays at its default value;
 a clamped coordinate is clipped to its range.
+
+:class:`Motion` holds a model and a motion of it; its Pinocchio skeleton is
+built when first used (a solve whose geometry is cached never builds it).
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.model import Model
+from mrsolve.models.osim import read_osim
 
 from .couplers import dependent_values
-from .storage import Table
+from .storage import Table, read_table
 
-__all__ = ["coordinate_values", "check_motion"]
+if TYPE_CHECKING:
+    from .skeleton import Skeleton
+
+__all__ = ["coordinate_values", "check_motion", "Motion", "load_motion"]
 
 
 def _listed(names: list[str]) -> str:
@@ -98,3 +109,55 @@ def coordinate_values(model: Model, table: Table, *, respect_locks: bool = True)
         q[:, k] = v
     missing = {k.dependent for k in model.couplers} - set(table.labels)
     return dependent_values(model, q, only=missing) if missing else q
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A model and a motion of it.
+
+    Attributes:
+        model: The model description.
+        table: The motion file as read (degrees or radians as its header says).
+        q: (n, n_coord) coordinates at ``table.times`` [rad or m], with locks
+            and clamps applied as OpenSim does.
+    """
+
+    model: Model
+    table: Table
+    q: np.ndarray
+
+    @cached_property
+    def skeleton(self) -> Skeleton:
+        """The model's Pinocchio skeleton (built on first use)."""
+        from .skeleton import Skeleton  # Pinocchio: 0.13 s to import
+
+        return Skeleton.from_model(self.model)
+
+    def window(self, t0: float | None, t1: float | None) -> np.ndarray:
+        """Indices of the frames within [t0, t1] [s]; checks the range."""
+        times = self.table.times
+        lo = times[0] if t0 is None else t0
+        hi = times[-1] if t1 is None else t1
+        tol = 1e-6
+        if hi < lo:
+            raise DataFileError(self.table.source, f"--t1 {hi} s is before --t0 {lo} s")
+        if lo < times[0] - tol or hi > times[-1] + tol:
+            raise DataFileError(
+                self.table.source,
+                f"time range {lo} s to {hi} s lies outside the motion, which covers "
+                f"{times[0]} s to {times[-1]} s",
+            )
+        return np.flatnonzero((times >= lo - tol) & (times <= hi + tol))
+
+    def rotational_labels(self) -> set[str]:
+        return {c.name for c in self.model.coordinates if c.motion_type == "rotational"}
+
+
+def load_motion(
+    model_path: str | Path, motion_path: str | Path, *, ignore_unsupported: bool = False
+) -> Motion:
+    """Read a model and a motion (`.mot`/`.sto`) and check they fit."""
+    model = read_osim(model_path, ignore_unsupported=ignore_unsupported)
+    table = read_table(motion_path)
+    q = coordinate_values(model, table)  # checks that they fit
+    return Motion(model, table, q)

@@ -5,21 +5,18 @@ optimal control problem.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.model import Model
-from mrsolve.models.osim import read_osim
 
 from .external_loads import read_external_loads
 from .filtering import prepare_coordinates
 from .inverse_dynamics import applied_loads, inverse_dynamics
-from .motion import coordinate_values
+from .motion import Motion, load_motion
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry
-from .skeleton import Skeleton
-from .storage import Table, read_table, write_sto
+from .storage import Table, write_sto
 
 __all__ = [
     "Motion",
@@ -32,53 +29,6 @@ __all__ = [
     "coordinate_splines",
     "generalized_force_label",
 ]
-
-
-@dataclass(frozen=True, eq=False)
-class Motion:
-    """A model and a motion of it.
-
-    Attributes:
-        model: The model description.
-        skeleton: Its Pinocchio skeleton.
-        table: The motion file as read (degrees or radians as its header says).
-        q: (n, n_coord) coordinates at ``table.times`` [rad or m], with locks
-            and clamps applied as OpenSim does.
-    """
-
-    model: Model
-    skeleton: Skeleton
-    table: Table
-    q: np.ndarray
-
-    def window(self, t0: float | None, t1: float | None) -> np.ndarray:
-        """Indices of the frames within [t0, t1] [s]; checks the range."""
-        times = self.table.times
-        lo = times[0] if t0 is None else t0
-        hi = times[-1] if t1 is None else t1
-        tol = 1e-6
-        if hi < lo:
-            raise DataFileError(self.table.source, f"--t1 {hi} s is before --t0 {lo} s")
-        if lo < times[0] - tol or hi > times[-1] + tol:
-            raise DataFileError(
-                self.table.source,
-                f"time range {lo} s to {hi} s lies outside the motion, which covers "
-                f"{times[0]} s to {times[-1]} s",
-            )
-        return np.flatnonzero((times >= lo - tol) & (times <= hi + tol))
-
-    def rotational_labels(self) -> set[str]:
-        return {c.name for c in self.model.coordinates if c.motion_type == "rotational"}
-
-
-def load_motion(
-    model_path: str | Path, motion_path: str | Path, *, ignore_unsupported: bool = False
-) -> Motion:
-    """Read a model and a motion (`.mot`/`.sto`) and check they fit."""
-    model = read_osim(model_path, ignore_unsupported=ignore_unsupported)
-    table = read_table(motion_path)
-    q = coordinate_values(model, table)  # checks that they fit
-    return Motion(model, Skeleton.from_model(model), table, q)
 
 
 def coordinate_splines(motion: Motion, cutoff_hz: float | None):

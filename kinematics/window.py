@@ -25,15 +25,13 @@ from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError, OptionError
-from scipy.interpolate import CubicSpline
 
 from .couplers import coupler_jacobian, independent_coordinates
+from .cubic_spline import cubic_spline
 from .external_loads import read_external_loads
 from .filtering import cutoff_frequency
-from .inverse_dynamics import applied_loads, inverse_dynamics
-from .muscle_paths import path_geometry
+from .motion import Motion
 from .path_switches import describe_switches
-from .pipeline import Motion, coordinate_splines, generalized_force_label
 from .storage import read_table
 
 __all__ = ["WindowData", "window_data"]
@@ -93,6 +91,12 @@ def window_data(
         cutoff_hz: Low-pass cutoff of the coordinates [Hz]
             (:func:`~mrsolve.kinematics.filtering.cutoff_frequency`).
     """
+    # The geometry and dynamics (Pinocchio) load here, not with the module:
+    # a solve whose window is cached (:mod:`.window_cache`) never needs them.
+    from .inverse_dynamics import applied_loads, inverse_dynamics
+    from .muscle_paths import path_geometry
+    from .pipeline import coordinate_splines
+
     model = motion.model
     free = independent_coordinates(model)
     for c in coordinates:
@@ -154,6 +158,8 @@ def window_data(
 
 
 def _torques_from_file(motion: Motion, path, coordinates, times) -> np.ndarray:
+    from .pipeline import generalized_force_label
+
     table = read_table(path)
     cols = []
     for c in coordinates:
@@ -167,4 +173,4 @@ def _torques_from_file(motion: Motion, path, coordinates, times) -> np.ndarray:
             f"inverse dynamics cover {table.times[0]} s to {table.times[-1]} s; the problem "
             f"needs {times[0]} s to {times[-1]} s",
         )
-    return CubicSpline(table.times, np.column_stack(cols), axis=0)(times)
+    return cubic_spline(table.times, np.column_stack(cols))(times)

@@ -142,19 +142,19 @@ def _with_ends(x: FloatArray, knots: FloatArray, ends, inside: FloatArray) -> Fl
     return np.where(below, ends[0], out)
 
 
-def _solve_tridiagonal(
+def solve_tridiagonal(
     sub: FloatArray, diag: FloatArray, sup: FloatArray, rhs: FloatArray
 ) -> FloatArray:
     """Solve a tridiagonal system by elimination without pivoting.
     ``sub[i]`` multiplies unknown i-1 in row i (sub[0] unused), ``sup[i]``
-    unknown i+1 in row i (sup[-1] unused)."""
+    unknown i+1 in row i (sup[-1] unused); `rhs` (n,) or (n, k) columns."""
     n = diag.size
     d, r = diag.astype(float), rhs.astype(float)
     for i in range(1, n):
         w = sub[i] / d[i - 1]
         d[i] -= w * sup[i - 1]
         r[i] -= w * r[i - 1]
-    out = np.empty(n)
+    out = np.empty_like(r)
     out[-1] = r[-1] / d[-1]
     for i in range(n - 2, -1, -1):
         out[i] = (r[i] - sup[i] * out[i + 1]) / d[i]
@@ -373,7 +373,7 @@ class SimmSpline(Function):
             )
             rhs[0] = first * h[0] ** 2 / span(0, 3)
             rhs[-1] = -last * h[-1] ** 2 / span(n - 4, n - 1)
-        sigma = _solve_tridiagonal(sub, diag, sup, rhs)
+        sigma = solve_tridiagonal(sub, diag, sup, rhs)
         out[:-1, 0] = slope - h * (sigma[1:] + 2.0 * sigma[:-1])
         out[-1, 0] = slope[-1] + h[-1] * (sigma[-2] + 2.0 * sigma[-1])
         out[:, 1] = 3.0 * sigma

@@ -20,8 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from .formulations import moment_arm_pattern
 from .problem import MuscleRedundancyProblem
@@ -47,10 +45,7 @@ def blocks(problem: MuscleRedundancyProblem) -> tuple[Block, ...]:
     everything; any block can carry them)."""
     spans = moment_arm_pattern(problem)  # (M, K)
     m, k = spans.shape
-    # Graph on muscles 0..M-1 and coordinates M..M+K-1.
-    rows, cols = np.nonzero(spans)
-    graph = coo_matrix((np.ones(rows.size), (rows, m + cols)), shape=(m + k, m + k))
-    _, label = connected_components(graph, directed=False)
+    label = _components(m + k, zip(*np.nonzero(spans), strict=True), offset=m)
     spanning = spans.any(axis=1)
     spanned = spans.any(axis=0)
     parts = []
@@ -65,6 +60,24 @@ def blocks(problem: MuscleRedundancyProblem) -> tuple[Block, ...]:
         np.union1d(first_k, np.flatnonzero(~spanned)),
     )
     return tuple(Block(mu.astype(int), co.astype(int)) for mu, co in parts)
+
+
+def _components(n: int, edges, offset: int) -> np.ndarray:
+    """Component label of each of `n` nodes (muscles 0..M-1, coordinates
+    M..M+K-1) joined by the (muscle, coordinate - `offset`) `edges`: the
+    smallest node of its component (union-find)."""
+    root = list(range(n))
+
+    def find(i: int) -> int:
+        while root[i] != i:
+            root[i] = root[root[i]]
+            i = root[i]
+        return i
+
+    for a, b in edges:
+        ra, rb = find(int(a)), find(int(b) + offset)
+        root[max(ra, rb)] = min(ra, rb)
+    return np.array([find(i) for i in range(n)])
 
 
 def subproblem(problem: MuscleRedundancyProblem, block: Block) -> MuscleRedundancyProblem:

@@ -184,6 +184,7 @@ def solver_options(a: argparse.Namespace, **changes):
         linear_solver=a.linear_solver,
         tolerance=a.tolerance,
         max_iterations=a.max_iterations,
+        codegen=not getattr(a, "no_compile", False),
         **changes,
     )
 
@@ -676,6 +677,12 @@ def add_problem_options(p: argparse.ArgumentParser, example: bool | str) -> None
     p.add_argument("--linear-solver", default="mumps", help="IPOPT linear solver")
     p.add_argument("--tolerance", type=float, default=1e-6, help="IPOPT tolerance")
     p.add_argument("--max-iterations", type=int, default=2000, help="IPOPT iterations")
+    p.add_argument(
+        "--no-compile",
+        action="store_true",
+        help="evaluate the NLP's per-instant functions interpreted (default: compiled to C "
+        "with the system's compiler, once per problem shape, kept in the cache)",
+    )
 
 
 def _informed_args(p: argparse.ArgumentParser) -> None:

@@ -8,15 +8,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mrsolve.models.exceptions import OptionError
 from mrsolve.models.paths import data_dir
 
-from .from_markers import MarkerTrial
 from .parameters import ParameterGroup
 from .problem import ProblemSpec
 from .study import Study
 from .tracking import EMGSpec, FiberLengthSpec
+
+if TYPE_CHECKING:
+    from .from_markers import MarkerTrial
 
 __all__ = ["Example", "EXAMPLES", "STUDIES", "example", "us_tracking"]
 
@@ -95,6 +98,8 @@ class Example:
                 self.name,
                 f"an example with motion capture: {', '.join(with_markers)}",
             )
+        from .from_markers import MarkerTrial  # IK and scaling: only here
+
         folder = data_dir() / self.folder
         return MarkerTrial(
             scale_setups=tuple(str(folder / s) for s in self.scale_setups),

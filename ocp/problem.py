@@ -17,13 +17,13 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+from mrsolve.kinematics.cubic_spline import cubic_spline
 from mrsolve.kinematics.filtering import cutoff_frequency
-from mrsolve.kinematics.pipeline import Motion, load_motion
-from mrsolve.kinematics.window import window_data
+from mrsolve.kinematics.motion import Motion, load_motion
+from mrsolve.kinematics.window_cache import cached_window_data
 from mrsolve.models.exceptions import MrsolveError, OptionError
 from mrsolve.muscles import MuscleParameters
 from mrsolve.muscles.curves import CURVE_SETS
-from scipy.interpolate import CubicSpline
 
 from .parameters import ParameterGroup, check_groups
 from .tracking import (
@@ -305,7 +305,7 @@ class ProblemData:
         t = np.asarray(t, dtype=float)
 
         def s(y):
-            return CubicSpline(self.times, y, axis=0)(t)
+            return cubic_spline(self.times, y)(t)
 
         return ProblemData(t, s(self.length), s(self.velocity), s(self.moment_arm), s(self.torque))
 
@@ -431,7 +431,7 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
     """
     if motion is None:
         motion = load_motion(spec.model, spec.motion, ignore_unsupported=spec.ignore_unsupported)
-    window = window_data(
+    window = cached_window_data(
         motion,
         spec.coordinates,
         spec.t0,

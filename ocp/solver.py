@@ -88,9 +88,11 @@ class SolverOptions:
             ``casadi`` (CasADi differentiates the whole NLP graph). Both
             give the same derivatives.
         codegen: Compile the per-instant functions to C (with
-            ``derivatives="assembled"``; built once, cached under
-            :func:`mrsolve.models.paths.cache_dir`). Needs a C compiler;
-            without one the functions stay interpreted.
+            ``derivatives="assembled"``): IPOPT's function evaluations take
+            a third of the interpreted time. Built once per distinct
+            function (formulation, muscles and coordinates counted, options:
+            about 1 s) and kept under :func:`mrsolve.models.paths.cache_dir`;
+            without a C compiler the functions stay interpreted.
         threads: Evaluate the per-instant functions over the mesh in this
             many threads (``Function.map`` "thread").
         scale_objective: Give IPOPT the objective divided by the mesh step
@@ -122,7 +124,7 @@ class SolverOptions:
     verbose: bool = True
     expand: bool = False
     derivatives: str = "assembled"
-    codegen: bool = False
+    codegen: bool = True
     threads: int = 1
     scale_objective: bool = True
     decompose: bool = True
@@ -222,6 +224,15 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
     """``nlpsol`` options for `t` started from `w0`: IPOPT's, plus the
     assembled derivative functions unless ``options.derivatives ==
     "casadi"``."""
+    return nlpsol_inputs(t, options, w0)[1]
+
+
+def nlpsol_inputs(
+    t: Transcribed, options: SolverOptions, w0: np.ndarray | None = None
+) -> tuple[dict, dict]:
+    """(NLP, options) for ``nlpsol``: `t`'s NLP (with assembled derivatives:
+    the same NLP evaluated by the per-point functions they are assembled
+    from) and :func:`nlpsol_options`."""
     opts = {
         # The MX graph of mapped SX functions is kept: expanding it makes
         # iterations faster but building the exact Hessian much slower.
@@ -235,22 +246,29 @@ def nlpsol_options(t: Transcribed, options: SolverOptions, w0: np.ndarray | None
     if options.progress is not None:
         opts["iteration_callback"] = _IterationCallback(t, options.progress)
     if options.derivatives == "casadi":
-        return opts
+        return t.nlp, opts
     ds = []
     for segment in t.segments:
         d = point_derivatives(segment.graph.function)
         if options.codegen:
             from mrsolve.models.paths import cache_dir
 
-            d = compiled(d, cache_dir() / "codegen")
+            say = _say_compiling if options.verbose else None
+            d = compiled(d, cache_dir() / "codegen", on_compile=say)
         ds.append(d)
     threads = int(options.threads)
-    opts.update(assemble(ds, t.segments, "thread" if threads > 1 else "serial", threads))
+    functions = assemble(ds, t.segments, "thread" if threads > 1 else "serial", threads)
+    nlp = functions.pop("nlp")
+    opts.update(functions)
     # The multipliers come from IPOPT; CasADi's own gradient of the
     # Lagrangian (to recompute them after the solve) is not needed.
     opts["no_nlp_grad"] = True
     opts["expand"] = False
-    return opts
+    return nlp, opts
+
+
+def _say_compiling() -> None:
+    print("compiling the NLP's functions to C (once for this problem shape)")
 
 
 class _IterationCallback(ca.Callback):
@@ -308,10 +326,10 @@ class Solver:
         started = time.perf_counter()
         self.transcribed = t
         self.options = options or SolverOptions()
-        opts = nlpsol_options(t, self.options, w0)
+        nlp, opts = nlpsol_inputs(t, self.options, w0)
         # CasADi holds the iteration callback by a weak reference only.
         self._callback = opts.get("iteration_callback")
-        self._nlpsol = ca.nlpsol(name, "ipopt", t.nlp, opts)
+        self._nlpsol = ca.nlpsol(name, "ipopt", nlp, opts)
         self.build_seconds = time.perf_counter() - started
 
     def run(

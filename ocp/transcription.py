@@ -17,12 +17,15 @@ quadrature:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import Enum
 
 import casadi as ca
 import numpy as np
 from mrsolve.models.exceptions import OptionError
+
+from .sparse import sparse_dm
 
 __all__ = ["TranscriptionKind", "Transcription", "LegendreGaussRadau", "Trapezoidal", "make"]
 
@@ -68,16 +71,56 @@ class Transcription:
         (nx each, in the order :meth:`defects` stacks them) belongs to."""
         raise NotImplementedError
 
+    def row_maps(self, h: float) -> tuple[ca.DM, ca.DM]:
+        """(D, E), sparse: the defects of one state row x (n_states,) with
+        derivatives xdot (n_controls,) are D x + E xdot, in the order
+        :meth:`defects` stacks them; h [s]."""
+        raise NotImplementedError
+
+    def defect_shape(self, nx: int) -> tuple[int, int]:
+        """Shape of :meth:`defects` for nx state rows."""
+        raise NotImplementedError
+
+    def initial_row_maps(self, h: float) -> tuple[ca.DM, ca.DM]:
+        """(D0, E0), sparse (1, n_states) and (1, n_controls): the initial
+        slope constraint of one held state row is D0 x + E0 xdot (none here)."""
+        n_s = self.state_times(0.0, 1.0).size
+        return ca.DM(0, n_s), ca.DM(0, self.control_state_index().size)
+
+    def linear_maps(self, nx: int, h: float, held=()) -> tuple[ca.DM, ca.DM, int]:
+        """(A_X, A_D, number of defects), sparse: [vec(defects); initial
+        slopes of the state rows `held`] = A_X vec(X) + A_D vec(XDOT) for
+        X (nx, n_states) and XDOT (nx, n_controls). Every state row obeys
+        the same :meth:`row_maps`, so A = kron(D, I_nx)."""
+        d, e = self.row_maps(h)
+        eye = ca.DM.eye(nx)
+        a_x, a_d = ca.kron(d, eye), ca.kron(e, eye)
+        ndef = int(a_x.size1())
+        held = list(held)
+        if held:
+            d0, e0 = self.initial_row_maps(h)
+            pick = sparse_dm(np.arange(len(held)), held, np.ones(len(held)), (len(held), nx))
+            a_x = ca.vertcat(a_x, ca.kron(d0, pick))
+            a_d = ca.vertcat(a_d, ca.kron(e0, pick))
+        return a_x, a_d, ndef
+
     def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
         """Defect constraints (= 0) from states x (nx, n_states) and state
         derivatives at the control points xdot (nx, n_controls); h [s]."""
-        raise NotImplementedError
+        nx = x.shape[0]
+        a_x, a_d, _ = self.linear_maps(nx, h)
+        v = ca.mtimes(a_x, ca.vec(x)) + ca.mtimes(a_d, ca.vec(xdot))
+        return ca.reshape(v, *self.defect_shape(nx))
 
     def initial_slopes(self, x: ca.MX, xdot: ca.MX, h: float, rows) -> ca.MX:
         """Constraints (= 0) tying the initial state rows `rows` to the
-        dynamics where the initial time is not a control point (none here).
-        Arguments as :meth:`defects`."""
-        return ca.MX(0, 1)
+        dynamics where the initial time is not a control point. Arguments
+        as :meth:`defects`."""
+        rows = list(rows)
+        if not rows:
+            return type(x)(0, 1)
+        a_x, a_d, ndef = self.linear_maps(x.shape[0], h, rows)
+        return ca.mtimes(a_x[ndef:, :], ca.vec(x)) + ca.mtimes(a_d[ndef:, :], ca.vec(xdot))
 
     def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
         """Integral over the horizon of a (1, n_controls) integrand [.. s]."""
@@ -97,31 +140,10 @@ class LegendreGaussRadau(Transcription):
     collocates_start = False
 
     def _tau(self) -> np.ndarray:
-        return np.array([0.0, *ca.collocation_points(self.degree, "radau")])
+        return _radau_points(self.degree)
 
     def _matrices(self):
-        tau = self._tau()
-        d = self.degree
-        # C[r, j]: derivative at tau_j of the Lagrange basis polynomial r over
-        # the d+1 points (states); w[j]: Radau quadrature weights.
-        c = np.zeros((d + 1, d + 1))
-        for r in range(d + 1):
-            basis = np.poly1d([1.0])
-            for s in range(d + 1):
-                if s != r:
-                    basis *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
-            dbasis = np.polyder(basis)
-            for j in range(d + 1):
-                c[r, j] = dbasis(tau[j])
-        w = np.zeros(d)
-        for j in range(d):
-            basis = np.poly1d([1.0])
-            for s in range(d):
-                if s != j:
-                    basis *= np.poly1d([1.0, -tau[s + 1]]) / (tau[j + 1] - tau[s + 1])
-            integral = np.polyint(basis)
-            w[j] = integral(1.0) - integral(0.0)
-        return c, w
+        return _radau_matrices(self.degree)
 
     def state_times(self, t0: float, t1: float) -> np.ndarray:
         h = (t1 - t0) / self.intervals
@@ -141,20 +163,25 @@ class LegendreGaussRadau(Transcription):
         j, k = np.divmod(np.arange(self.degree * self.intervals), self.intervals)
         return 1 + k * self.degree + j
 
-    def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
+    def row_maps(self, h: float) -> tuple[ca.DM, ca.DM]:
+        # Defect j * N + k: the slope of interval k's polynomial through its
+        # d + 1 states at its Radau point j + 1, minus the derivative there.
         c, _ = self._matrices()
         d, n = self.degree, self.intervals
-        # States of interval k are columns k*d .. k*d + d; reshape so that all
-        # intervals are handled by one matrix product.
-        cols = [x[:, k * d : k * d + d + 1] for k in range(n)]
-        stacked = ca.vertcat(*cols)  # (n*nx, d+1)
-        deriv = ca.mtimes(stacked, ca.DM(c[:, 1:])) / h  # (n*nx, d)
-        xd = ca.vertcat(*[xdot[:, k * d : (k + 1) * d] for k in range(n)])
-        return deriv - xd
+        j, k, i = (a.ravel() for a in np.meshgrid(range(d), range(n), range(d + 1), indexing="ij"))
+        rows = j * n + k
+        dm = sparse_dm(rows, k * d + i, c[i, j + 1] / h, (d * n, d * n + 1))
+        rows = np.arange(d * n)
+        em = sparse_dm(rows, (rows % n) * d + rows // n, -np.ones(d * n), (d * n, d * n))
+        return dm, em
 
-    def initial_slopes(self, x: ca.MX, xdot: ca.MX, h: float, rows) -> ca.MX:
-        """Slope of the first interval's polynomial at t0 minus the state
-        derivative at the first Radau point, for the state rows `rows`.
+    def defect_shape(self, nx: int) -> tuple[int, int]:
+        # Rows k * nx + r: interval k, state r; columns: Radau points.
+        return self.intervals * nx, self.degree
+
+    def initial_row_maps(self, h: float) -> tuple[ca.DM, ca.DM]:
+        """The slope of the first interval's polynomial at t0 minus the state
+        derivative at the first Radau point.
 
         The initial state is at no Radau point, so nothing but the first
         interval's polynomial ties it. For a state whose derivative is a
@@ -167,17 +194,49 @@ class LegendreGaussRadau(Transcription):
         over [t0, tau_1]) removes that freedom; the constraint is linear and
         consistent with any smooth solution as h -> 0.
         """
-        rows = list(rows)
-        if not rows:
-            return ca.MX(0, 1)
         c, _ = self._matrices()
-        slope = ca.mtimes(x[rows, : self.degree + 1], ca.DM(c[:, 0])) / h
-        return slope - xdot[rows, 0]
+        d, n = self.degree, self.intervals
+        d0 = sparse_dm(np.zeros(d + 1), np.arange(d + 1), c[:, 0] / h, (1, d * n + 1))
+        return d0, sparse_dm([0], [0], [-1.0], (1, d * n))
 
     def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
         _, w = self._matrices()
         weights = np.tile(w, self.intervals) * h
         return ca.mtimes(integrand, ca.DM(weights))
+
+
+@functools.cache
+def _radau_points(degree: int) -> np.ndarray:
+    """0 and the Radau points of `degree` on [0, 1]."""
+    return np.array([0.0, *ca.collocation_points(degree, "radau")])
+
+
+@functools.cache
+def _radau_matrices(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """(C, w) of Radau collocation of `degree` (read-only arrays)."""
+    tau = _radau_points(degree)
+    d = degree
+    # C[r, j]: derivative at tau_j of the Lagrange basis polynomial r over
+    # the d+1 points (states); w[j]: Radau quadrature weights.
+    c = np.zeros((d + 1, d + 1))
+    for r in range(d + 1):
+        basis = np.poly1d([1.0])
+        for s in range(d + 1):
+            if s != r:
+                basis *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
+        dbasis = np.polyder(basis)
+        for j in range(d + 1):
+            c[r, j] = dbasis(tau[j])
+    w = np.zeros(d)
+    for j in range(d):
+        basis = np.poly1d([1.0])
+        for s in range(d):
+            if s != j:
+                basis *= np.poly1d([1.0, -tau[s + 1]]) / (tau[j + 1] - tau[s + 1])
+        integral = np.polyint(basis)
+        w[j] = integral(1.0) - integral(0.0)
+    c.flags.writeable = w.flags.writeable = False
+    return c, w
 
 
 @dataclass(frozen=True)
@@ -200,8 +259,16 @@ class Trapezoidal(Transcription):
         # Defect k joins mesh points k and k + 1; it is reported at k + 1.
         return np.arange(1, self.intervals + 1)
 
-    def defects(self, x: ca.MX, xdot: ca.MX, h: float) -> ca.MX:
-        return x[:, 1:] - x[:, :-1] - 0.5 * h * (xdot[:, 1:] + xdot[:, :-1])
+    def row_maps(self, h: float) -> tuple[ca.DM, ca.DM]:
+        # Defect k: x[k+1] - x[k] - h/2 (xdot[k] + xdot[k+1]).
+        n = self.intervals
+        k = np.arange(n)
+        rows, cols = np.r_[k, k], np.r_[k, k + 1]
+        dm = sparse_dm(rows, cols, np.r_[-np.ones(n), np.ones(n)], (n, n + 1))
+        return dm, sparse_dm(rows, cols, np.full(2 * n, -0.5 * h), (n, n + 1))
+
+    def defect_shape(self, nx: int) -> tuple[int, int]:
+        return nx, self.intervals
 
     def quadrature(self, integrand: ca.MX, h: float) -> ca.MX:
         w = np.full(self.intervals + 1, h)

@@ -7,7 +7,10 @@ constraints of the implicit formulations.
   random multipliers:
   the objective, its gradient, the constraints, their Jacobian and the
   Hessian of the Lagrangian equal CasADi's (same sparsity pattern up to
-  explicit zeros);
+  explicit zeros), and so do the objective and constraints of the NLP given
+  to IPOPT beside them;
+- the per-point functions compiled to C equal the interpreted ones, and a
+  second build reuses the compiled library;
 - the implicit formulations' LGR NLP has one initial-slope row per
   contraction state and none for activations; explicit formulations, the
   trapezoidal rule (which collocates at t0) and an imposed initial state
@@ -23,7 +26,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from mrsolve.ocp.derivatives import assemble, point_derivatives
+from mrsolve.ocp.derivatives import assemble, c_compiler, compiled, point_derivatives
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.guess import initial_guess
 from mrsolve.ocp.nlp import transcribe
@@ -84,6 +87,8 @@ def test_assembled_equals_casadi(problem, number, transcription):
     f, grad = (_dense(v) for v in fns["grad_f"](w, []))
     g, jac = (_dense(v) for v in fns["jac_g"](w, []))
     hess = _dense(fns["hess_lag"](w, [], 0.7, lam_g))
+    nlp = fns["nlp"]
+    f_nlp, g_nlp = (_dense(v) for v in ca.Function("nlp", [nlp["x"]], [nlp["f"], nlp["g"]])(w))
 
     def close(a, b):
         scale = max(np.abs(b).max(), 1.0)
@@ -91,6 +96,9 @@ def test_assembled_equals_casadi(problem, number, transcription):
 
     assert close(f, f_ref) and close(grad.ravel(), grad_ref.ravel())
     assert close(g.ravel(), g_ref.ravel())
+    # The NLP IPOPT is given with them: the same f and g from the per-point
+    # functions alone.
+    assert close(f_nlp, f_ref) and close(g_nlp.ravel(), g_ref.ravel())
     assert jac.shape == jac_ref.shape and close(jac, jac_ref)
     assert hess.shape == hess_ref.shape and close(np.triu(hess), hess_ref)
 
@@ -123,3 +131,32 @@ def test_initial_slope_held_at_the_solution(problem):
     slope = x[m:, : tr.degree + 1] @ c[:, 0] / h
     held = problem.tendon_force_scale * u[m : 2 * m, 0]
     assert np.abs(slope - held).max() < SLOPE_TOL
+
+
+#: Compiled C and CasADi's virtual machine run the same operations: equal
+#: to round-off.
+COMPILED_RTOL = 1e-12
+
+
+@pytest.mark.skipif(c_compiler() is None, reason="no C compiler on this machine")
+def test_compiled_functions_equal_interpreted_and_are_cached(problem, tmp_path):
+    """The per-point functions compiled to C give the interpreted values,
+    and a second build of the same functions reuses the library (no
+    compilation)."""
+    t = transcribe(problem, formulation(3), make("lgr", INTERVALS))
+    d = point_derivatives(t.graph.function)
+    builds = []
+    c = compiled(d, tmp_path, on_compile=lambda: builds.append(1))
+    assert c.library is not None and c.library.exists() and builds == [1]
+    rng = np.random.default_rng(1)
+    args = [rng.uniform(0.1, 0.9, d.hess.size1_in(i)) for i in range(d.hess.n_in())]
+    for name in ("jac", "hess"):
+        ours, theirs = getattr(c, name), getattr(d, name)
+        n = theirs.n_in()
+        for a, b in zip(ours.call(args[:n]), theirs.call(args[:n]), strict=True):
+            a, b = np.asarray(a), np.asarray(b)
+            np.testing.assert_allclose(
+                a, b, rtol=COMPILED_RTOL, atol=COMPILED_RTOL * np.abs(b).max()
+            )
+    again = compiled(d, tmp_path, on_compile=lambda: builds.append(2))
+    assert again.library == c.library and builds == [1]

@@ -20,13 +20,14 @@ OBJECTIVE_RTOL = 1e-5
 #: (minimum activation, formulation, guess) -> optimal value [s], measured
 #: by benchmarks/paper_tables.py (formulation 2 does not converge from the
 #: arbitrary guess, as in the paper: tests/test_ocp.py). Formulation 2 has
-#: more than one local optimum here: from the hot start of static
-#: optimization's muscle forces it reached 0.28821275, from the steady
-#: tendon forces of today's hot start 0.28830413 (both to 1e-8 at
-#: tolerance 1e-9).
+#: more than one local optimum here, and which one its hot start reaches
+#: turns on rounding: 0.28821275 from static optimization's muscle forces,
+#: 0.28830413 from the steady tendon forces (both to 1e-8 at tolerance
+#: 1e-9), 0.28821051 from the same start with the geometry splined in NumPy
+#: and the defects as one sparse product. Either optimum passes.
 PINNED = {
     (0.01, 1, "hot"): 0.32256281,
-    (0.01, 2, "hot"): 0.28830413,
+    (0.01, 2, "hot"): (0.28821051, 0.28830413),
     (0.01, 3, "hot"): 0.32272482,
     (0.01, 3, "arbitrary"): 0.32272482,
     (0.01, 4, "hot"): 0.28841431,
@@ -53,4 +54,8 @@ def test_optimal_value_pinned(a_min, number, guess, record_property):
     )
     record_property("iterations", sol.iterations)
     assert sol.converged, sol.status
-    assert sol.objective == pytest.approx(PINNED[a_min, number, guess], rel=OBJECTIVE_RTOL)
+    known = PINNED[a_min, number, guess]
+    optima = known if isinstance(known, tuple) else (known,)
+    assert any(sol.objective == pytest.approx(v, rel=OBJECTIVE_RTOL) for v in optima), (
+        f"objective {sol.objective}, known optima {optima}"
+    )

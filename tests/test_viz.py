@@ -403,7 +403,7 @@ def test_scene_draws_every_wrap_type():
     table = Table(times, model.coordinate_names, q)
     inputs = SceneInputs(
         _Result({}, "test", (0.0, 1.0)),
-        Motion(model, skel, table, q),
+        Motion(model, table, q),
         Path("/nonexistent"),
         times,
         q,

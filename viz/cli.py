@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mrsolve",
         description="Muscle redundancy solver for OpenSim models, without OpenSim.",
     )
-    parser.add_argument("--version", action="version", version=f"mrsolve {_version()}")
+    parser.add_argument("--version", action=_Version, help="show the version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for layer in LAYERS:
         layer.register(sub)
@@ -61,6 +61,17 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             return 130
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed version, read only when asked for
+    (reading the package metadata takes 30 ms of every start)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.exit(message=f"mrsolve {_version()}\n")
 
 
 def _version() -> str:
