@@ -48,41 +48,61 @@ TABLE_HALF_SPAN = {"translational": 2.0, "rotational": 2 * math.pi, "coupled": 2
 class CouplingTable:
     """Joint values and their derivatives at one pose, from tables.
 
+    Every Pinocchio joint has a table, in Pinocchio order: a linear joint
+    one cell, exact for any value (start 0, step 1, the cubic ``intercept +
+    slope t``); a non-linear joint the cubic Hermite cells of its grid.
+
     Attributes:
         nv: Number of Pinocchio joints (= Pinocchio's nq and nv).
-        linear: (pin index, coordinate index, slope, intercept) arrays of the
-            joints whose function is linear.
-        tabled: (pin index, coordinate index) of the others, in table order.
-        functions: Their functions, for values outside the tables.
-        start: (k,) first grid node of each table [rad or m].
-        step: (k,) grid step of each table.
-        size: (k,) number of nodes of each table.
-        offset: (k,) where each table's cells start in ``cubics``.
-        cubics: (cells, 4) per grid cell, the Hermite cubic
+        coordinate: (nv,) index of the model coordinate driving each joint.
+        start: (nv,) first grid node of each table [rad or m].
+        step: (nv,) grid step of each table [rad or m].
+        last: (nv,) index of each table's last cell (0: one cell).
+        lower, upper: (nv,) where each table ends [rad or m] (+-inf for
+            linear joints); a value outside is evaluated exactly.
+        offset: (nv,) where each table's cells start in ``cubics``.
+        cubics: (cells, 4) per grid cell, the cubic
             ``c0 + c1 t + c2 t^2 + c3 t^3`` in the cell's local ``t`` in
-            [0, 1], tables one after the other.
+            [0, 1] (any t for a linear joint's cell), tables one after the
+            other.
+        joint_functions: (nv,) each joint's function, for values outside.
+        tabled: (pin index, coordinate index) of the non-linear joints.
+        functions: Their functions.
     """
 
     nv: int
-    linear: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-    tabled: tuple[np.ndarray, np.ndarray]
-    functions: tuple[Function, ...]
+    coordinate: np.ndarray
     start: np.ndarray
     step: np.ndarray
-    size: np.ndarray
+    last: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
     offset: np.ndarray
     cubics: np.ndarray
+    joint_functions: tuple[Function, ...]
+    tabled: tuple[np.ndarray, np.ndarray]
+    functions: tuple[Function, ...]
 
     @staticmethod
     def from_skeleton(skel: Skeleton, step: float = TABLE_STEP) -> CouplingTable:
-        """Tables for every non-linear joint function of `skel` (step [rad or m])."""
-        lin, tab = [], []
-        for k, j in enumerate(skel.joints):
-            (lin if isinstance(j.function, LinearFunction) else tab).append(k)
-        qi, ci = skel.q_index, skel.coordinate_index
-        starts, steps, sizes, cubics = [], [], [], []
-        for k in tab:
-            c = skel.model.coordinates[ci[k]]
+        """Tables for every joint function of `skel` (step [rad or m])."""
+        nv = skel.pin_model.nv
+        by_pin = [0] * nv  # joint (skeleton order) of each Pinocchio index
+        for k, i in enumerate(skel.q_index):
+            by_pin[i] = k
+        coordinate = np.asarray(skel.coordinate_index)[by_pin]
+        starts, steps, lows, highs, cubics, functions = [], [], [], [], [], []
+        for k in by_pin:
+            f = skel.joints[k].function
+            functions.append(f)
+            if isinstance(f, LinearFunction):
+                starts.append(0.0)
+                steps.append(1.0)
+                lows.append(-math.inf)
+                highs.append(math.inf)
+                cubics.append(np.array([[f.intercept, f.slope, 0.0, 0.0]]))
+                continue
+            c = skel.model.coordinates[skel.coordinate_index[k]]
             half = TABLE_HALF_SPAN[c.motion_type]
             lo = max(c.range[0], c.default_value - half)
             hi = min(c.range[1], c.default_value + half)
@@ -91,7 +111,6 @@ class CouplingTable:
             n = max(int(math.ceil((hi - lo) / step)), 1) + 1
             grid = np.linspace(lo, hi, n)
             h = grid[1] - grid[0]
-            f = skel.joints[k].function
             y = np.asarray(f.value(grid), dtype=float)
             m = np.asarray(f.derivative(grid, 1), dtype=float) * h
             dy = y[1:] - y[:-1]
@@ -102,50 +121,50 @@ class CouplingTable:
             )
             starts.append(lo)
             steps.append(h)
-            sizes.append(n)
-        size = np.array(sizes, dtype=int)
-        cells = size - 1
+            lows.append(lo)
+            highs.append(grid[-1])
+        cells = np.array([len(c) for c in cubics], dtype=int)
+        tabled = np.array(
+            [i for i in range(nv) if not isinstance(functions[i], LinearFunction)], dtype=int
+        )
         return CouplingTable(
-            nv=skel.pin_model.nv,
-            linear=(
-                qi[lin],
-                ci[lin],
-                np.array([skel.joints[k].function.slope for k in lin]),
-                np.array([skel.joints[k].function.intercept for k in lin]),
-            ),
-            tabled=(qi[tab], ci[tab]),
-            functions=tuple(skel.joints[k].function for k in tab),
+            nv=nv,
+            coordinate=coordinate,
             start=np.array(starts),
             step=np.array(steps),
-            size=size,
+            last=cells - 1,
+            lower=np.array(lows),
+            upper=np.array(highs),
             offset=np.concatenate([[0], np.cumsum(cells)[:-1]]).astype(int),
             cubics=np.concatenate(cubics) if cubics else np.zeros((0, 4)),
+            joint_functions=tuple(functions),
+            tabled=(tabled, coordinate[tabled]),
+            functions=tuple(functions[i] for i in tabled),
         )
 
-    def evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(
+        self, q: np.ndarray, second: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Joint values ``q_pin`` (nv,) [rad or m], and each joint's first
-        and second derivatives with respect to the coordinate driving it
-        (nv,), at model coordinates `q` (n_coord,)."""
-        qp = np.empty(self.nv)
-        d1 = np.empty(self.nv)
-        d2 = np.zeros(self.nv)
-        li, lc, slope, intercept = self.linear
-        qp[li] = slope * q[lc] + intercept
-        d1[li] = slope
-        ti, tc = self.tabled
-        if ti.size == 0:
-            return qp, d1, d2
-        x = q[tc]
+        and (with `second`, else None) second derivatives with respect to
+        the coordinate driving it (nv,), at model coordinates `q`
+        (n_coord,)."""
+        x = q[self.coordinate]
         h = self.step
         u = (x - self.start) / h
-        cell = np.clip(np.floor(u).astype(int), 0, self.size - 2)
+        cell = np.floor(u).astype(np.intp)
+        np.minimum(cell, self.last, out=cell)
+        np.maximum(cell, 0, out=cell)
         t = u - cell
         c0, c1, c2, c3 = self.cubics[self.offset + cell].T
-        qp[ti] = c0 + t * (c1 + t * (c2 + t * c3))
-        d1[ti] = (c1 + t * (2 * c2 + 3 * t * c3)) / h
-        d2[ti] = (2 * c2 + 6 * t * c3) / (h * h)
-        outside = np.flatnonzero((u < 0) | (u > self.size - 1))
-        for k in outside:
-            f, xk = self.functions[k], float(x[k])
-            qp[ti[k]], d1[ti[k]], d2[ti[k]] = f.value(xk), f.derivative(xk, 1), f.derivative(xk, 2)
+        qp = c0 + t * (c1 + t * (c2 + t * c3))
+        d1 = (c1 + t * (2 * c2 + 3 * t * c3)) / h
+        d2 = (2 * c2 + 6 * t * c3) / (h * h) if second else None
+        outside = (x < self.lower) | (x > self.upper)
+        if outside.any():
+            for k in np.flatnonzero(outside):
+                f, xk = self.joint_functions[k], float(x[k])
+                qp[k], d1[k] = f.value(xk), f.derivative(xk, 1)
+                if second:
+                    d2[k] = f.derivative(xk, 2)
         return qp, d1, d2

@@ -28,7 +28,7 @@ chained through ``dq_pin/dq`` (the joint functions,
 :mod:`mrsolve.kinematics.skeleton`) and ``dq/dx`` (locks and couplers). The
 second-order part of the Hessian, ``sum_k r_k d^2 r_k/dx^2``, follows from
 ``d(dp/dq_j)/dq_i = w_i x dp/dq_j`` for a joint i at or above j (see
-``_MarkerKinematics.second_order``) and the functions' second derivatives.
+``MarkerKinematics.second_order``) and the functions' second derivatives.
 
 How it is solved:
 
@@ -68,7 +68,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 from mrsolve.models.exceptions import DataFileError, ModelFileError
 from mrsolve.models.functions import Function
 from mrsolve.models.model import Model
@@ -77,6 +76,8 @@ from mrsolve.models.osim import read_osim
 from .coupling_table import CouplingTable
 from .filtering import prepare_table
 from .ik_setup import IKSetup, read_ik_setup
+from .ik_tracking import FrameTerms, PoseMap, solve_frame
+from .marker_kinematics import MarkerKinematics
 from .skeleton import Skeleton
 from .storage import read_table
 from .trc import MarkerTrajectories, read_trc
@@ -242,7 +243,7 @@ def inverse_kinematics(
         )
     q, _ = layout.coordinates(x)
     r = problem.evaluator(exact=True)(x, None, 0)[0]
-    p = np.array([problem.kin.evaluate(row)[0] for row in skel.configuration(q).q])
+    p = problem.kin.many(skel.configuration(q).q, jacobian=False)[0]
     return IKResult(
         model=model,
         times=markers.times[frames].copy(),
@@ -340,116 +341,6 @@ def _layout(model: Model, setup: IKSetup) -> _Layout:
 
 
 @dataclass(frozen=True, eq=False)
-class _MarkerKinematics:
-    """Model markers in ground, and their first and second derivatives.
-
-    Attributes:
-        skeleton: The skeleton.
-        data: Pinocchio work space.
-        frames: Pinocchio frame ids of the bodies holding markers.
-        slot: (m,) each marker's entry in ``frames``.
-        location: (m, 4) markers in their bodies, homogeneous [m].
-        support: (nb, nv) 1 where a Pinocchio joint moves the body, else 0.
-        members: (nb, m) 1 where the marker is on the body, else 0.
-        ancestor: (nv, nv) 1 where joint i is joint j or one it hangs from.
-    """
-
-    skeleton: Skeleton
-    data: pin.Data
-    frames: tuple[int, ...]
-    slot: np.ndarray
-    location: np.ndarray
-    support: np.ndarray
-    members: np.ndarray
-    ancestor: np.ndarray
-
-    @staticmethod
-    def build(skel: Skeleton, model: Model, names: tuple[str, ...]) -> _MarkerKinematics:
-        pm = skel.pin_model
-        by_name = {m.name: m for m in model.markers}
-        bodies = list(dict.fromkeys(by_name[n].body for n in names))
-        frames = tuple(skel.body_frames[b] for b in bodies)
-        support = np.zeros((len(bodies), pm.nv))
-        for i, f in enumerate(frames):
-            for j in pm.supports[pm.frames[f].parentJoint]:
-                if j > 0:  # 0 is the universe
-                    support[i, pm.idx_vs[j]] = 1.0
-        ancestor = np.zeros((pm.nv, pm.nv))
-        for j in range(1, pm.njoints):
-            for i in pm.supports[j]:
-                if i > 0:
-                    ancestor[pm.idx_vs[i], pm.idx_vs[j]] = 1.0
-        location = np.ones((len(names), 4))
-        location[:, :3] = [by_name[n].location for n in names]
-        slot = np.array([bodies.index(by_name[n].body) for n in names], dtype=int)
-        members = (slot[None, :] == np.arange(len(bodies))[:, None]).astype(float)
-        return _MarkerKinematics(
-            skel, pm.createData(), frames, slot, location, support, members, ancestor
-        )
-
-    def evaluate(self, qp: np.ndarray, jacobian: bool = False):
-        """At Pinocchio joint values `qp` (nv,): the markers in ground p
-        (m, 3) [m] and, with `jacobian`, every joint's motion in ground
-        (6, nv), linear part (at the ground origin) first, else None."""
-        pm, data = self.skeleton.pin_model, self.data
-        if jacobian:
-            pin.computeJointJacobians(pm, data, qp)  # includes forward kinematics
-        else:
-            pin.forwardKinematics(pm, data, qp)
-        pin.updateFramePlacements(pm, data)
-        oMf = data.oMf
-        pose = np.array([oMf[f].homogeneous for f in self.frames])[self.slot, :3]
-        p = (pose @ self.location[:, :, None])[:, :, 0]
-        return p, (np.reshape(data.J, (6, pm.nv)).copy() if jacobian else None)
-
-    def jacobian(self, p: np.ndarray, motion: np.ndarray, dqp: np.ndarray) -> np.ndarray:
-        """dp/dx (n, m, 3, nx) at n poses: markers `p` (n, m, 3), joint
-        motions `motion` (n, 6, nv), ``dqp = dq_pin/dx`` (n, nv, nx).
-
-        A joint's motion (v, w) at the ground origin moves a point p of a
-        body it carries with v + w x p; summed over the body's joints and
-        chained to x, (V, W) = (support * motion) @ dqp per body."""
-        n, nb = p.shape[0], self.support.shape[0]
-        body = (self.support[None, :, None, :] * motion[:, None]).reshape(n, nb * 6, -1)
-        body = (body @ dqp).reshape(n, nb, 6, -1)[:, self.slot]
-        dp, w = body[:, :, :3], body[:, :, 3:]
-        px, py, pz = p[..., 0, None], p[..., 1, None], p[..., 2, None]
-        dp[:, :, 0] += w[:, :, 1] * pz - w[:, :, 2] * py
-        dp[:, :, 1] += w[:, :, 2] * px - w[:, :, 0] * pz
-        dp[:, :, 2] += w[:, :, 0] * py - w[:, :, 1] * px
-        return dp
-
-    def second_order(
-        self, p: np.ndarray, motion: np.ndarray, e: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """For weights `e` (n, m, 3) [m] at n poses (markers `p`, joint
-        motions `motion` as for :meth:`jacobian`): the gradient
-        sum_m e_m . dp_m/dq_pin (n, nv) and the Hessian
-        sum_m e_m . d^2 p_m / dq_pin^2 (n, nv, nv).
-
-        With c_j(p) = v_j + w_j x p the motion of p due to joint j: for
-        joints i, j that both move p, i being j or hanging above it,
-        d c_j / d q_i = w_i x c_j (joint i turns joint j's screw and p with
-        it), so the Hessian's (i, j) entry is w_i . D_j with
-        D_j = sum_m c_j(p_m) x e_m = v_j x E_j + G_j w_j - s_j w_j, where,
-        over the markers joint j moves, E_j = sum e_m, G_j = sum p_m e_m^T,
-        s_j = sum p_m . e_m ((w x p) x e = p (w . e) - w (p . e)); the
-        gradient is v_j . E_j + w_j . sum (p_m x e_m)."""
-        n, m = p.shape[:2]
-        spread = self.support.T @ self.members  # (nv, m): joint j moves marker m
-        e_j = spread @ e
-        k_j = spread @ np.cross(p, e)
-        g_j = (spread @ (p[..., :, None] * e[..., None, :]).reshape(n, m, 9)).reshape(n, -1, 3, 3)
-        s_j = spread @ np.einsum("tmk,tmk->tm", p, e)[..., None]
-        v, w = motion[:, :3].transpose(0, 2, 1), motion[:, 3:].transpose(0, 2, 1)
-        gradient = np.einsum("tjk,tjk->tj", v, e_j) + np.einsum("tjk,tjk->tj", w, k_j)
-        d = np.cross(v, e_j) + (g_j @ w[..., None])[..., 0] - s_j * w
-        upper = (w @ d.transpose(0, 2, 1)) * self.ancestor
-        diagonal = np.diagonal(upper, axis1=1, axis2=2)[:, :, None] * np.eye(upper.shape[1])
-        return gradient, upper + upper.transpose(0, 2, 1) - diagonal
-
-
-@dataclass(frozen=True, eq=False)
 class _Problem:
     """Everything a frame's residuals need.
 
@@ -467,7 +358,7 @@ class _Problem:
     """
 
     layout: _Layout
-    kin: _MarkerKinematics
+    kin: MarkerKinematics
     table: CouplingTable
     names: tuple[str, ...]
     observed: np.ndarray
@@ -511,11 +402,9 @@ class _Problem:
             with order >= 1, the joint motions and dp/dx."""
             q, dq = self.layout.coordinates(x)
             qp, d1, d2 = joint_values(q, order)
-            poses = [self.kin.evaluate(row, order > 0) for row in qp]
-            p = np.array([pose[0] for pose in poses])
+            p, motion = self.kin.many(qp, order > 0)  # (n, m, 3), (n, 6, nv)
             if not order:
                 return q, dq, d1, d2, p, None, None, None
-            motion = np.array([pose[1] for pose in poses])  # (n, 6, nv)
             chain = dq[:, pin_coordinate]  # d q_driving / dx (n, nv, nx)
             dpx = d1[:, :, None] * chain  # d q_pin / dx
             return q, dq, d1, d2, p, motion, dpx, self.kin.jacobian(p, motion, dpx)
@@ -580,7 +469,7 @@ def _problem(
     _check_determined(markers, setup, names, weights, observed, frames, tasks[0].size, layout)
     problem = _Problem(
         layout,
-        _MarkerKinematics.build(skel, model, names),
+        MarkerKinematics.build(skel, model, names),
         CouplingTable.from_skeleton(skel),
         names,
         observed,
@@ -741,30 +630,32 @@ def _marker_scales(weights: np.ndarray, observed: np.ndarray) -> np.ndarray:
 
 
 def _track(problem: _Problem, tol: float, progress: Progress | None):
-    """The tracking pass: (x (n, nx), iterations (n,))."""
-    evaluate = problem.evaluator(exact=False)
+    """The tracking pass (:mod:`mrsolve.kinematics.ik_tracking`): (x (n, nx),
+    iterations (n,))."""
     layout = problem.layout
     n = problem.observed.shape[0]
     x = np.empty((n, layout.free.size))
     iterations = np.zeros(n, dtype=int)
     start = np.array([problem.kin.skeleton.model.coordinates[i].default_value for i in layout.free])
-    start, its = _interior_start(evaluate, start, layout.lower, layout.upper)
+    start, its = _interior_start(problem.evaluator(exact=False), start, layout.lower, layout.upper)
+    pose_map = PoseMap.build(layout.free, layout.fixed, layout.couplers, problem.table, problem.kin)
+    terms = FrameTerms(
+        np.nan_to_num(problem.observed).reshape(n, -1),  # missing markers have weight 0
+        np.repeat(problem.scale**2, 3, axis=1),
+        problem.task_index,
+        problem.task_scale,
+        problem.task_target,
+    )
+    bounded = np.isfinite(layout.lower).any() or np.isfinite(layout.upper).any()
+    lower, upper = (layout.lower, layout.upper) if bounded else (None, None)
+    pose = pose_map(np.clip(start, layout.lower, layout.upper))
     for t in range(n):
-        frame = np.array([t])
-        one = _frame_evaluator(evaluate, frame)
-        xt, _, k, _ = _solve(one, start[None], layout, tol, newton=False)
-        x[t] = start = xt[0]
-        iterations[t] = k[0] + (its if t == 0 else 0)
+        pose, k = solve_frame(pose_map, terms, t, pose, lower, upper, tol, MAX_ITERATIONS)
+        x[t] = pose.x
+        iterations[t] = k + (its if t == 0 else 0)
         if progress is not None:
             progress(t + 1, n)
     return x, iterations
-
-
-def _frame_evaluator(evaluate, frames: np.ndarray):
-    def one(x, sel, order=1):
-        return evaluate(x, frames if sel is None else frames[sel], order)
-
-    return one
 
 
 def _solve(evaluate, x0: np.ndarray, layout: _Layout, tol: float, newton: bool = True):

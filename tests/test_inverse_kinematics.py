@@ -36,6 +36,7 @@ from ik_data import (
 )
 from mrsolve.kinematics.coupling_table import CouplingTable
 from mrsolve.kinematics.ik_setup import IKSetup, read_ik_setup
+from mrsolve.kinematics.ik_tracking import PoseMap
 from mrsolve.kinematics.inverse_kinematics import (
     GRADIENT_TOLERANCE,
     _Problem,
@@ -176,6 +177,26 @@ def test_coupling_table_matches_exact_functions(leg):
         assert np.abs(qp - conf.q[0]).max() <= TABLE_VALUE_TOL
         assert np.abs(d1 - exact_d1).max() <= TABLE_SLOPE_TOL
         assert np.all(np.isfinite(d2))
+
+
+def test_tracking_pose_matches_the_exact_evaluator(leg, synthetic):
+    """The tracking pass's one-pose markers and Jacobian (table joint
+    functions) are the exact evaluator's (checked against finite
+    differences above), to the table's accuracy."""
+    problem = _build(leg, read_trc(synthetic[2]))
+    layout = problem.layout
+    pose_map = PoseMap.build(layout.free, layout.fixed, layout.couplers, problem.table, problem.kin)
+    frames = np.array([0, 5, 50])
+    x = _random_x(problem, np.random.default_rng(4), frames.size)
+    r, jac, _ = problem.evaluator(exact=True)(x, frames, 1)
+    m = 3 * len(problem.names)
+    for k, t in enumerate(frames):
+        pose = pose_map(x[k])
+        s = np.repeat(problem.scale[t], 3)
+        observed = np.nan_to_num(problem.observed[t]).ravel()
+        assert np.abs(s * (pose.p - observed) - r[k, :m]).max() <= TABLE_VALUE_TOL
+        slope_tol = TABLE_SLOPE_TOL * np.abs(jac).max()
+        assert np.abs(s[:, None] * pose.dp - jac[k, :m]).max() <= slope_tol
 
 
 # ---- recovering known motions -----------------------------------------------------------
