@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -394,11 +395,28 @@ def format_sto(
         f"inDegrees={'yes' if in_degrees else 'no'}\n{description}{_ENDHEADER}\n",
         "time\t" + "\t".join(labels) + "\n",
     ]
+    row_format = _row_format(time_format, value_format, len(labels))
+    if row_format is not None:
+        out += [row_format % tuple(row) for row in np.column_stack([times, data]).tolist()]
+        return "".join(out)
     for t, row in zip(times.tolist(), data.tolist(), strict=True):
         out.append(
             format(t, time_format) + "\t" + "\t".join(format(v, value_format) for v in row) + "\n"
         )
     return "".join(out)
+
+
+# A format spec that printf-style formatting reads as format() does (width,
+# precision, a float type): e.g. "16.8f", ".10g".
+_PRINTF_SPEC = re.compile(r"\d*(\.\d+)?[eEfFgG]")
+
+
+def _row_format(time_format: str, value_format: str, n: int) -> str | None:
+    """One row's printf-style format (time and `n` values), when both specs
+    mean the same to printf as to format(); else None."""
+    if not (_PRINTF_SPEC.fullmatch(time_format) and _PRINTF_SPEC.fullmatch(value_format)):
+        return None
+    return "%" + time_format + ("\t%" + value_format) * n + "\n"
 
 
 def sto_text(

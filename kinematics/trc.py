@@ -148,15 +148,61 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
         )
 
     width = 2 + 3 * n_markers
-    frames: list[float] = []
-    times: list[float] = []
-    rows: list[np.ndarray] = []
     first = 5
     while first < len(lines) and not lines[first].strip():
         first += 1
-    for i in range(first, len(lines)):
-        if not lines[i].strip():
-            break
+    last = first
+    while last < len(lines) and lines[last].strip():
+        last += 1
+    dense = _dense_rows(lines[first:last], width)
+    if dense is not None:
+        frames, times = dense[:, 0], dense[:, 1]
+        positions = dense[:, 2:].reshape(-1, n_markers, 3) * scale
+        positions[np.isnan(positions).any(axis=2)] = np.nan
+    else:
+        frames, times, positions = _rows(p, lines, first, last, names, scale)
+    positions.setflags(write=False)
+    return MarkerTrajectories(
+        times=np.array(times),
+        names=names,
+        positions=positions,
+        data_rate=rate,
+        units=units,
+        frames=np.array(frames),
+        metadata=meta,
+        source=str(p),
+    )
+
+
+def _dense_rows(lines: list[str], width: int) -> np.ndarray | None:
+    """The data rows (n, width) when every row has all its cells, each a
+    number, and the times strictly increase; else None (then :func:`_rows`
+    reads them one cell at a time, with the gaps and the errors)."""
+    if not lines:
+        return None
+    # Blank cells at the end of a row (a trailing tab) are gaps or nothing:
+    # without them a full row still has `width` cells.
+    cells = [line.rstrip().split("\t") for line in lines]
+    if any(len(row) != width for row in cells):
+        return None
+    try:
+        data = np.array(cells, dtype=float)
+    except ValueError:  # a blank cell, or not a number
+        return None
+    if not (np.diff(data[:, 1]) > 0).all():
+        return None
+    return data
+
+
+def _rows(p: Path, lines: list[str], first: int, last: int, names, scale: float):
+    """Frames, times and positions (n, k, 3) [m] of the rows `first` to
+    `last`, cell by cell: blank cells are gaps."""
+    n_markers = len(names)
+    width = 2 + 3 * n_markers
+    frames: list[float] = []
+    times: list[float] = []
+    rows: list[np.ndarray] = []
+    for i in range(first, last):
         line_no = i + 1
         cells = _cells(lines[i])
         if len(cells) > width and any(cells[width:]):
@@ -196,15 +242,4 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
         rows.append(m * scale)
     if not rows:
         raise DataFileError(str(p), "no data rows after the 5 header lines")
-    positions = np.array(rows)
-    positions.setflags(write=False)
-    return MarkerTrajectories(
-        times=np.array(times),
-        names=names,
-        positions=positions,
-        data_rate=rate,
-        units=units,
-        frames=np.array(frames),
-        metadata=meta,
-        source=str(p),
-    )
+    return frames, times, np.array(rows)
