@@ -17,10 +17,13 @@ the median of ``--repeats`` runs (wall clock, and CPU time of this process).
 
 OpenSim: ``benchmarks/opensim_ik_worker.py`` in a process of its own (the
 ``opensim`` and ``casadi`` wheels cannot share one), timing
-``InverseKinematicsTool.run()`` there (it reads the .trc, solves, writes the
-motion and the errors; the model is loaded before), ``--opensim-repeats``
-times, median. Skipped with ``--no-opensim`` or when OpenSim is not
-installed.
+``InverseKinematicsTool.run()`` there, ``--opensim-repeats`` times, median.
+The tool is constructed from the setup without a model, so ``run()`` loads
+it (``InverseKinematicsTool::run``: ``_model.reset(new
+Model(get_model_file()))`` when none was set), initializes the system,
+reads the .trc, solves, and writes the motion and the errors: end to end,
+model file to written results, as mrsolve's figure. Skipped with
+``--no-opensim`` or when OpenSim is not installed.
 
 Printed per trial: frames, times [s], the ratios OpenSim / mrsolve (end to
 end; wall clock, and CPU time, which a loaded machine disturbs less),

@@ -12,7 +12,9 @@ into ``out`` with those files as absolute paths, its results directory and
 output motion in ``out`` (so nothing is written beside the inputs), and run
 from there with ``InverseKinematicsTool(setup).run()``. Writes ``out/ik.mot``,
 OpenSim's ``<name>_ik_marker_errors.sto`` and ``out/result.json``:
-``seconds`` (wall time of ``run()``), ``cpu_seconds``, ``frames``,
+``seconds`` (wall time of ``run()``, which loads the model from the setup's
+``model_file``, reads the markers, solves and writes the files),
+``cpu_seconds``, ``frames``,
 ``motion`` and ``errors`` (the two files).
 """
 
