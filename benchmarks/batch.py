@@ -8,7 +8,10 @@ arbitrary guess): gait10dof18musc's right and left legs (hip, knee, ankle;
 legs (3 hip coordinates, knee, ankle; 43 muscles) and rajagopal2016's (40
 muscles), 3 windows each, the gait cycles of the data README shifted by
 0.1 s. Both runs start their own LocalCluster (its start is in the times)
-and solve the trials in the same order; the script checks that they give
+and an empty mrsolve cache of their own (``MRSOLVE_CACHE``: each run
+computes every window's geometry and compiles each problem shape's
+functions once, as a first batch does), and solve the trials in the same
+order; the script checks that they give
 the same objectives and prints trials per minute and the speedup.
 
 Usage::
@@ -100,7 +103,15 @@ def measure(trials, out: Path, workers: int):
     processes other than its trials took meanwhile."""
     busy0, total0 = busy_seconds()
     started = time.perf_counter()
-    report = run_batch(trials, out, workers=workers, progress=True, force=True)
+    before = os.environ.get("MRSOLVE_CACHE")
+    os.environ["MRSOLVE_CACHE"] = str(out.parent / f"cache_{out.name}")  # workers inherit it
+    try:
+        report = run_batch(trials, out, workers=workers, progress=True, force=True)
+    finally:
+        if before is None:
+            os.environ.pop("MRSOLVE_CACHE")
+        else:
+            os.environ["MRSOLVE_CACHE"] = before
     wall = time.perf_counter() - started
     busy1, total1 = busy_seconds()
     ours = sum(r.cpu_seconds for r in report.rows if r.cpu_seconds is not None)
@@ -132,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         f"# benchmarks/batch.py, measured {date.today().isoformat()} ({os.cpu_count()} cores)",
         "",
         f"{len(trials)} trials (formulation 3, 100 LGR intervals, arbitrary guess), "
-        "each run starting its own LocalCluster (included in the wall times), workers with "
+        "each run starting its own LocalCluster (included in the wall times) and an empty mrsolve "
+        "cache (geometry computed, each problem shape compiled once), workers with "
         f"{', '.join(f'{k}={v}' for k, v in WORKER_ENV.items())}. Times are means per "
         "trial, serial run / parallel run; CPU is the worker process's.",
         "",

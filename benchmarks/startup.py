@@ -6,8 +6,12 @@ A script, not a test. End to end: the command in a fresh process
 cache filled (the trial's geometry and the compiled NLP functions, which
 the first run of a trial and of a problem shape makes); and once with an
 empty cache (``MRSOLVE_CACHE`` a new folder: geometry computed, functions
-compiled). Breakdown, in one fresh process per run (``python -c``), timed
-with ``perf_counter``:
+compiled). Where ``PYTHONDONTWRITEBYTECODE`` is set (as on the machine of
+benchmarks/startup.md), Python compiles mrsolve's modules from source at
+every start; the end to end time is then also measured with Python's
+default, byte code cached (in a temporary ``PYTHONPYCACHEPREFIX``, nothing
+written beside the sources), as a user's installation runs. Breakdown, in
+one fresh process per run (``python -c``), timed with ``perf_counter``:
 
 - interpreter: ``python -c pass``;
 - imports: the modules the command loads (``mrsolve.viz.cli`` and what the
@@ -87,6 +91,12 @@ def main() -> None:
         command = [*program, "run", "--example", "gait10dof18musc", "--out", out, "--quiet"]
         cold = _wall(command, os.environ | {"MRSOLVE_CACHE": f"{tmp}/empty_cache"})
         end_to_end = [_wall(command) for _ in range(a.repeats)]
+        cached = None
+        if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+            env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+            env["PYTHONPYCACHEPREFIX"] = f"{tmp}/pycache"
+            _wall(command, env)  # writes the byte code
+            cached = statistics.median(_wall(command, env) for _ in range(a.repeats))
         interpreter = [_wall([sys.executable, "-c", "pass"]) for _ in range(a.repeats)]
         parts = []
         for k in range(a.repeats):
@@ -102,6 +112,8 @@ def main() -> None:
     print(f"mrsolve run --example gait10dof18musc, {a.repeats} runs, medians [s]:")
     print(f"  end to end (fresh process): {total:.3f}")
     print(f"  (first run, empty cache:    {cold:.3f})")
+    if cached is not None:
+        print(f"  (byte code cached:          {cached:.3f}; PYTHONDONTWRITEBYTECODE is set here)")
     print(f"  interpreter start:          {statistics.median(interpreter):.3f}")
     for key in ("imports", "problem", "nlp", "ipopt", "output"):
         print(f"  {key + ':':27s} {median[key]:.3f}")

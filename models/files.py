@@ -11,15 +11,16 @@ the umask), not the 0600 of :func:`tempfile.mkstemp`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 from .exceptions import DataFileError
 
-__all__ = ["write_atomic", "replace_folder", "ensure_folder", "read_xml_part"]
+__all__ = ["write_atomic", "replace_folder", "ensure_folder", "read_xml_part", "exclusive"]
 
 
 def _umask() -> int:
@@ -39,6 +40,31 @@ def ensure_folder(folder: str | os.PathLike[str]) -> Path:
     except OSError as e:
         raise DataFileError(str(out), f"cannot create the folder ({e.strerror or e})") from None
     return out
+
+
+@contextlib.contextmanager
+def exclusive(lock: str | os.PathLike[str], wait: bool = True) -> Iterator[bool]:
+    """Hold an exclusive lock on the file `lock` (created if missing) for
+    the block: the processes that would build the same cache entry at once
+    build it one after the other. Yields whether the lock is held: with
+    `wait` False, False at once when another process holds it (and the
+    block runs without it). POSIX ``flock``; elsewhere no lock (yields
+    True; the entries are still written atomically)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield True
+        return
+    with open(lock, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def write_atomic(

@@ -2,11 +2,16 @@
 package (``mrsolve.models``, ``mrsolve.kinematics``) loads none of its
 modules until one of its names is asked for: the command line then pays
 only for the modules a command uses (SciPy's spatial and optimization
-modules take a third of a second to import)."""
+modules take a third of a second to import). An export named like its
+module (``mrsolve.ocp.static_optimization``) is the exported function,
+whether or not the module has been imported (``import a.b as m`` then binds
+the function too; import such modules by ``from a.b import name``)."""
 
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from collections.abc import Callable
 
 __all__ = ["lazy_exports"]
@@ -29,4 +34,20 @@ def lazy_exports(
     def dir_() -> list[str]:
         return sorted(where)
 
+    # An export named like a submodule (``inverse_dynamics``) stays the
+    # export: importing the submodule does not replace it on the package.
+    sys.modules[package].__class__ = _exporting(frozenset(where))
     return getattr_, dir_, sorted(where)
+
+
+def _exporting(names: frozenset[str]) -> type:
+    """A module type on which importing a submodule does not bind its name
+    when that name is one of the exported `names`."""
+
+    class Package(types.ModuleType):
+        def __setattr__(self, name, value):
+            if name in names and isinstance(value, types.ModuleType):
+                return
+            super().__setattr__(name, value)
+
+    return Package

@@ -23,25 +23,15 @@ et al. 2016), transcribed by direct collocation and solved with IPOPT.
   ``verify``.
 """
 
-from .output import Result, read_result, write_solution, write_static
-from .problem import Bounds, MuscleRedundancyProblem, ProblemSpec, build_problem
-from .solution import Solution
-from .solver import Solver, SolverOptions, solve
-from .static_optimization import StaticSolution, static_optimization
+from mrsolve.models.lazy import lazy_exports
 
-__all__ = [
-    "Bounds",
-    "MuscleRedundancyProblem",
-    "ProblemSpec",
-    "Result",
-    "Solution",
-    "Solver",
-    "SolverOptions",
-    "StaticSolution",
-    "build_problem",
-    "read_result",
-    "solve",
-    "static_optimization",
-    "write_solution",
-    "write_static",
-]
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        ".output": ("Result", "read_result", "write_solution", "write_static"),
+        ".problem": ("Bounds", "MuscleRedundancyProblem", "ProblemSpec", "build_problem"),
+        ".solution": ("Solution",),
+        ".solver": ("Solver", "SolverOptions", "solve"),
+        ".static_optimization": ("StaticSolution", "static_optimization"),
+    },
+)

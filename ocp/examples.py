@@ -15,11 +15,11 @@ from mrsolve.models.paths import data_dir
 
 from .parameters import ParameterGroup
 from .problem import ProblemSpec
-from .study import Study
 from .tracking import EMGSpec, FiberLengthSpec
 
 if TYPE_CHECKING:
     from .from_markers import MarkerTrial
+    from .study import Study
 
 __all__ = ["Example", "EXAMPLES", "STUDIES", "example", "us_tracking"]
 

@@ -35,6 +35,7 @@ import json
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from mrsolve.kinematics.storage import Table, read_table, sto_text
@@ -43,7 +44,9 @@ from mrsolve.models.files import ensure_folder, replace_folder, write_atomic
 
 from .problem import MuscleRedundancyProblem, ProblemSpec, build_problem
 from .solution import Solution
-from .static_optimization import StaticSolution, static_optimization
+
+if TYPE_CHECKING:
+    from .static_optimization import StaticSolution
 
 __all__ = [
     "SCHEMA",
@@ -495,6 +498,8 @@ def static_result(dynamic: Result) -> Result:
     problem = problem_from_summary(dynamic.summary, where=str(dynamic.folder / SUMMARY))
     times = dynamic.times
     times = times[(times >= problem.solve_t0) & (times <= problem.solve_t1)]
+    from .static_optimization import static_optimization  # for plots only
+
     so = static_optimization(problem, times)
     summary = static_summary(so, problem)
     tables = {name.removesuffix(".sto"): t for name, t in static_tables(so).items()}

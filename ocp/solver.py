@@ -249,13 +249,13 @@ def nlpsol_inputs(
         return t.nlp, opts
     ds = []
     for segment in t.segments:
-        d = point_derivatives(segment.graph.function)
         if options.codegen:
             from mrsolve.models.paths import cache_dir
 
             say = _say_compiling if options.verbose else None
-            d = compiled(d, cache_dir() / "codegen", on_compile=say)
-        ds.append(d)
+            ds.append(compiled(segment.graph.function, cache_dir() / "codegen", on_compile=say))
+        else:
+            ds.append(point_derivatives(segment.graph.function))
     threads = int(options.threads)
     functions = assemble(ds, t.segments, "thread" if threads > 1 else "serial", threads)
     nlp = functions.pop("nlp")

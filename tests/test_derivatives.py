@@ -146,11 +146,12 @@ def test_compiled_functions_equal_interpreted_and_are_cached(problem, tmp_path):
     t = transcribe(problem, formulation(3), make("lgr", INTERVALS))
     d = point_derivatives(t.graph.function)
     builds = []
-    c = compiled(d, tmp_path, on_compile=lambda: builds.append(1))
+    c = compiled(t.graph.function, tmp_path, on_compile=lambda: builds.append(1))
     assert c.library is not None and c.library.exists() and builds == [1]
+    assert c.jac_sparsity == d.jac_sparsity and c.hess_sparsity == d.hess_sparsity
     rng = np.random.default_rng(1)
     args = [rng.uniform(0.1, 0.9, d.hess.size1_in(i)) for i in range(d.hess.n_in())]
-    for name in ("jac", "hess"):
+    for name in ("fn", "jac", "hess"):
         ours, theirs = getattr(c, name), getattr(d, name)
         n = theirs.n_in()
         for a, b in zip(ours.call(args[:n]), theirs.call(args[:n]), strict=True):
@@ -158,5 +159,6 @@ def test_compiled_functions_equal_interpreted_and_are_cached(problem, tmp_path):
             np.testing.assert_allclose(
                 a, b, rtol=COMPILED_RTOL, atol=COMPILED_RTOL * np.abs(b).max()
             )
-    again = compiled(d, tmp_path, on_compile=lambda: builds.append(2))
+    again = compiled(t.graph.function, tmp_path, on_compile=lambda: builds.append(2))
     assert again.library == c.library and builds == [1]
+    assert again.jac_sparsity == d.jac_sparsity and again.hess_sparsity == d.hess_sparsity
