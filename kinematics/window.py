@@ -31,7 +31,6 @@ from .cubic_spline import cubic_spline
 from .external_loads import read_external_loads
 from .filtering import cutoff_frequency
 from .motion import Motion
-from .path_switches import describe_switches
 from .storage import read_table
 
 __all__ = ["WindowData", "window_data"]
@@ -95,6 +94,7 @@ def window_data(
     # a solve whose window is cached (:mod:`.window_cache`) never needs them.
     from .inverse_dynamics import applied_loads, inverse_dynamics
     from .muscle_paths import path_geometry
+    from .path_switches import describe_switches
     from .pipeline import coordinate_splines
 
     model = motion.model

@@ -56,10 +56,16 @@ def blocks(problem: MuscleRedundancyProblem) -> tuple[Block, ...]:
         return (Block(np.arange(m), np.arange(k)),)
     first_m, first_k = parts[0]
     parts[0] = (
-        np.union1d(first_m, np.flatnonzero(~spanning)),
-        np.union1d(first_k, np.flatnonzero(~spanned)),
+        _union(first_m, np.flatnonzero(~spanning)),
+        _union(first_k, np.flatnonzero(~spanned)),
     )
     return tuple(Block(mu.astype(int), co.astype(int)) for mu, co in parts)
+
+
+def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Sorted union of two index arrays (np.union1d loads numpy.ma, 10 ms
+    of a start)."""
+    return np.array(sorted({*a.tolist(), *b.tolist()}), dtype=int)
 
 
 def _components(n: int, edges, offset: int) -> np.ndarray:

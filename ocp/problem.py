@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -300,14 +301,17 @@ class ProblemData:
     moment_arm: np.ndarray
     torque: np.ndarray
 
+    @cached_property
+    def _splines(self):
+        """Cubic splines through the frames of length, velocity, moment arm
+        and torque (fitted once per data)."""
+        series = (self.length, self.velocity, self.moment_arm, self.torque)
+        return tuple(cubic_spline(self.times, y) for y in series)
+
     def sample(self, t: np.ndarray) -> ProblemData:
         """The data at times `t` [s] (cubic splines through the frames)."""
         t = np.asarray(t, dtype=float)
-
-        def s(y):
-            return cubic_spline(self.times, y)(t)
-
-        return ProblemData(t, s(self.length), s(self.velocity), s(self.moment_arm), s(self.torque))
+        return ProblemData(t, *(s(t) for s in self._splines))
 
     def subset(self, muscles: np.ndarray, coordinates: np.ndarray) -> ProblemData:
         """The data of some muscles and coordinates (indices)."""

@@ -1,0 +1,28 @@
+"""IPOPT's per-iteration progress (``SolverOptions.progress``): called at
+the start and after every iteration with the objective and the largest
+constraint violation, read from CasADi's buffers in place."""
+
+from __future__ import annotations
+
+import pytest
+from mrsolve.ocp.solver import SolverOptions, solve
+from shared_data import example_problem
+
+COORDS = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return example_problem("gait10dof18musc", COORDS)
+
+
+def test_progress_reports_every_iteration(problem):
+    seen = []
+    options = SolverOptions(verbose=False, progress=lambda *row: seen.append(row))
+    sol = solve(problem, intervals=25, options=options)
+    assert sol.converged
+    assert [row[0] for row in seen] == list(range(1, sol.iterations + 2))
+    last_iteration, objective, violation = seen[-1]
+    assert objective == pytest.approx(sol.objective, rel=1e-12)
+    assert 0.0 <= violation < 1e-5  # IPOPT's constr_viol_tol at the optimum
+    assert seen[0][2] > violation  # the start violates the dynamics
