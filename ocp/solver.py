@@ -310,13 +310,21 @@ class _IterationCallback(ca.Callback):
     def eval_buffer(self, arg, res):
         # CasADi's buffers, read in place (a DM copied into Python costs
         # 0.5 ms an iteration for 9,000 constraints).
-        self.count += 1
         names = ca.nlpsol_out()
-        g = self.violation(np.frombuffer(arg[names.index("g")], dtype=float))
-        f = float(np.frombuffer(arg[names.index("f")], dtype=float)[0])
-        self.progress(self.count, f, float(np.abs(g).max()) if g.size else 0.0)
+        f = np.frombuffer(arg[names.index("f")], dtype=float)[0]
+        self._report(f, np.frombuffer(arg[names.index("g")], dtype=float))
         np.frombuffer(res[0], dtype=float)[:] = 0.0
         return 0
+
+    def eval(self, arg):  # CasADi without buffer callbacks
+        names = ca.nlpsol_out()
+        self._report(float(arg[names.index("f")]), np.asarray(arg[names.index("g")]))
+        return [0]
+
+    def _report(self, f: float, g: np.ndarray) -> None:
+        self.count += 1
+        v = self.violation(g)
+        self.progress(self.count, float(f), float(np.abs(v).max()) if v.size else 0.0)
 
 
 class Solver:

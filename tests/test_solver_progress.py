@@ -1,11 +1,12 @@
 """IPOPT's per-iteration progress (``SolverOptions.progress``): called at
 the start and after every iteration with the objective and the largest
-constraint violation, read from CasADi's buffers in place."""
+constraint violation, read from CasADi's buffers in place (or, where
+CasADi has no buffer callbacks, from copies)."""
 
 from __future__ import annotations
 
 import pytest
-from mrsolve.ocp.solver import SolverOptions, solve
+from mrsolve.ocp.solver import SolverOptions, _IterationCallback, solve
 from shared_data import example_problem
 
 COORDS = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
@@ -16,7 +17,10 @@ def problem():
     return example_problem("gait10dof18musc", COORDS)
 
 
-def test_progress_reports_every_iteration(problem):
+@pytest.mark.parametrize("buffers", [True, False], ids=["buffers", "copies"])
+def test_progress_reports_every_iteration(problem, buffers, monkeypatch):
+    if not buffers:  # as with a CasADi that has no buffer callbacks
+        monkeypatch.setattr(_IterationCallback, "has_eval_buffer", lambda self: False)
     seen = []
     options = SolverOptions(verbose=False, progress=lambda *row: seen.append(row))
     sol = solve(problem, intervals=25, options=options)
