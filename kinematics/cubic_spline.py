@@ -4,7 +4,7 @@ piecewise cubics and extended beyond the ends by the end pieces.
 
 The same interpolant as SciPy's ``CubicSpline`` with its default ends, in
 NumPy only: the solve path samples its time series with it, and importing
-``scipy.interpolate`` costs 0.4 s of a start that should take about 1 s.
+``scipy.interpolate`` would be most of a fast start (benchmarks/startup.md).
 
 The knots' slopes ``s`` solve the tridiagonal system of the continuous
 second derivative at the inner knots,

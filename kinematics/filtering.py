@@ -113,7 +113,7 @@ class NaturalSpline:
         self.degree = degree
         self.x = x
         self._m = m
-        # Fitting needs SciPy's interpolation (0.4 s to import); a solve
+        # Fitting needs SciPy's interpolation (slow to import); a solve
         # whose geometry is cached never fits.
         from scipy.interpolate import make_interp_spline
 

@@ -129,7 +129,7 @@ class Motion:
     @cached_property
     def skeleton(self) -> Skeleton:
         """The model's Pinocchio skeleton (built on first use)."""
-        from .skeleton import Skeleton  # Pinocchio: 0.13 s to import
+        from .skeleton import Skeleton  # Pinocchio, loaded only when needed
 
         return Skeleton.from_model(self.model)
 

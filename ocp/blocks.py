@@ -63,8 +63,8 @@ def blocks(problem: MuscleRedundancyProblem) -> tuple[Block, ...]:
 
 
 def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Sorted union of two index arrays (np.union1d loads numpy.ma, 10 ms
-    of a start)."""
+    """Sorted union of two index arrays (np.union1d would load numpy.ma
+    into every start)."""
     return np.array(sorted({*a.tolist(), *b.tolist()}), dtype=int)
 
 

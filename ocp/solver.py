@@ -308,8 +308,8 @@ class _IterationCallback(ca.Callback):
         return True
 
     def eval_buffer(self, arg, res):
-        # CasADi's buffers, read in place (a DM copied into Python costs
-        # 0.5 ms an iteration for 9,000 constraints).
+        # CasADi's buffers, read in place (copying a DM into Python every
+        # iteration is costly for thousands of constraints).
         names = ca.nlpsol_out()
         f = np.frombuffer(arg[names.index("f")], dtype=float)[0]
         self._report(f, np.frombuffer(arg[names.index("g")], dtype=float))

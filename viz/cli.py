@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
 
 class _Version(argparse.Action):
     """``--version``: the installed version, read only when asked for
-    (reading the package metadata takes 30 ms of every start)."""
+    (reading the package metadata would slow every start)."""
 
     def __init__(self, option_strings, dest, **kwargs):
         super().__init__(option_strings, dest, nargs=0, **kwargs)
