@@ -48,8 +48,9 @@ def exclusive(lock: str | os.PathLike[str], wait: bool = True) -> Iterator[bool]
     the block: the processes that would build the same cache entry at once
     build it one after the other. Yields whether the lock is held: with
     `wait` False, False at once when another process holds it (and the
-    block runs without it). POSIX ``flock``; elsewhere no lock (yields
-    True; the entries are still written atomically)."""
+    block runs without it). POSIX ``flock``; elsewhere, or on a file
+    system that refuses locks, no lock (yields True; the entries are still
+    written atomically)."""
     try:
         import fcntl
     except ImportError:  # not POSIX
@@ -60,6 +61,9 @@ def exclusive(lock: str | os.PathLike[str], wait: bool = True) -> Iterator[bool]
             fcntl.flock(fh, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             yield False
+            return
+        except OSError:  # e.g. ENOLCK on a network file system
+            yield True
             return
         try:
             yield True

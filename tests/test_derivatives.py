@@ -26,6 +26,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from mrsolve.ocp import derivatives
 from mrsolve.ocp.derivatives import assemble, c_compiler, compiled, point_derivatives
 from mrsolve.ocp.formulations import formulation
 from mrsolve.ocp.guess import initial_guess
@@ -162,3 +163,22 @@ def test_compiled_functions_equal_interpreted_and_are_cached(problem, tmp_path):
     again = compiled(t.graph.function, tmp_path, on_compile=lambda: builds.append(2))
     assert again.library == c.library and builds == [1]
     assert again.jac_sparsity == d.jac_sparsity and again.hess_sparsity == d.hess_sparsity
+
+
+def test_without_a_compiler_the_functions_stay_interpreted(problem, tmp_path, monkeypatch):
+    """No C compiler: the same solve, interpreted, nothing written to the
+    cache."""
+    monkeypatch.setattr(derivatives, "c_compiler", lambda: None)
+    t = transcribe(problem, formulation(3), make("lgr", INTERVALS))
+    d = compiled(t.graph.function, tmp_path / "codegen")
+    assert d.library is None and not (tmp_path / "codegen").exists()
+    monkeypatch.setenv("MRSOLVE_CACHE", str(tmp_path / "cache"))
+    sol = solve(problem, intervals=INTERVALS, options=SolverOptions(verbose=False))
+    assert sol.converged
+    assert not (tmp_path / "cache" / "codegen").exists() or not list(
+        (tmp_path / "cache" / "codegen").glob("*.so")
+    )
+    reference = solve(
+        problem, intervals=INTERVALS, options=SolverOptions(verbose=False, codegen=False)
+    )
+    assert sol.objective == reference.objective
