@@ -141,7 +141,7 @@ def test_mutated_file_is_refused_cleanly_or_read_whole(tmp_path, kind, k, rng):
 
 @pytest.mark.parametrize("kind", list(FILES))
 def test_mutated_files_through_the_command_line(tmp_path, capsys, kind):
-    rng = random.Random(SEED + hash(kind) % 1000)
+    rng = random.Random(SEED + list(FILES).index(kind))
     for case in range(CLI_CASES):
         sub = tmp_path / f"case{case}"
         sub.mkdir()

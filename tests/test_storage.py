@@ -187,6 +187,18 @@ def test_write_refuses_nan_and_missing_folder(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_set_of_tables_with_one_unwritable_writes_none(tmp_path: Path) -> None:
+    from mrsolve.kinematics.pipeline import write_tables
+
+    good = Table(np.array([0.0, 1.0]), ("a",), np.array([[1.0], [2.0]]))
+    bad = Table(np.array([0.0, 1.0]), ("a",), np.array([[1.0], [np.nan]]))
+    out = tmp_path / "out"
+    with pytest.raises(DataFileError, match=r"b\.sto: refusing to write NaN"):
+        write_tables(out, {"a.sto": good, "b.sto": bad})
+    assert not out.exists()
+    assert [p.name for p in write_tables(out, {"a.sto": good})] == ["a.sto"]
+
+
 def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     target = tmp_path / "result.sto"
     write_sto(target, ([0.0, 1.0], ["a"], [[1.0], [2.0]]))
