@@ -66,10 +66,13 @@ def opensim_coordinate_order(model: Model) -> tuple[str, ...]:
     the order of the file (``JointSet``, or for an OpenSim 3 document the
     ``BodySet`` bodies' joints), a CustomJoint's coordinates in the order of
     its spatial transform's axes (as OpenSim reorders them), other joints'
-    as listed. Model order when the model's file cannot be read."""
+    as listed. The file order is the model's ``joints_in_file`` or, for a
+    model not read from its ``.osim`` (a conversion), read from its source;
+    model order when that cannot be read."""
     by_name = {j.name: j for j in model.joints}
     order: list[str] = []
-    for name in _joints_in_file(model.source) or [j.name for j in model.joints]:
+    in_file = model.joints_in_file or _joints_in_file(model.source)
+    for name in in_file or [j.name for j in model.joints]:
         joint = by_name.get(name)
         if joint is None:
             continue

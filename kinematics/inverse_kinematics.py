@@ -93,9 +93,12 @@ __all__ = [
 #: the weakest curvature of the Rajagopal walking trial (arm rotation) is
 #: 1.6e-5 m^2/rad^2, so 1e-10 leaves < 1e-5 rad there, far less elsewhere.
 GRADIENT_TOLERANCE = 1e-10
-#: The tracking pass stops at this multiple of the tolerance; the polish,
-#: with exact joint functions, takes every frame the rest of the way.
-TRACK_TOLERANCE_FACTOR = 1000.0
+#: The tracking pass stops at this multiple of the tolerance (of the order
+#: of OpenSim's accuracy: close enough to hold the frame's basin); the
+#: polish, with exact joint functions and all frames in one batch, which
+#: costs far less per frame than one pose at a time, takes every frame the
+#: rest of the way.
+TRACK_TOLERANCE_FACTOR = 1e5
 #: A time range may exceed the trial's first or last time by this [s]
 #: (times printed with few decimals).
 TIME_TOLERANCE = 1e-6

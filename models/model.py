@@ -439,6 +439,9 @@ class Model:
         ignored: Descriptions of unsupported elements dropped on request.
         wrap_objects: Every wrap object of every body, in file order.
         couplers: The enforced CoordinateCouplerConstraints, in file order.
+        joints_in_file: Joint names in the order of the ``.osim`` file
+            (OpenSim's JointSet order, or for an OpenSim 3 document its
+            BodySet's); empty for a model not read from one.
     """
 
     name: str
@@ -453,6 +456,7 @@ class Model:
     ignored: tuple[str, ...] = ()
     wrap_objects: tuple[WrapObject, ...] = ()
     couplers: tuple[CoordinateCoupler, ...] = ()
+    joints_in_file: tuple[str, ...] = ()
 
     def body(self, name: str) -> Body:
         for b in self.bodies:

@@ -290,6 +290,7 @@ class _Reader:
             bodies, joints = self.read_bodies_v4()
         else:
             bodies, joints = self.read_bodies_v3()
+        joints_in_file = tuple(j.name for j in joints)
         bodies, joints = self.tree_order(bodies, joints)
         coordinates = tuple(c for j in joints for c in self.joint_coordinates[j.name])
         wrap_objects = self.read_wrap_objects()
@@ -312,6 +313,7 @@ class _Reader:
             ignored=tuple(self.ignored),
             wrap_objects=wrap_objects,
             couplers=couplers,
+            joints_in_file=joints_in_file,
         )
 
     def tree_order(self, bodies: dict[str, Body], joints: list[Joint]):

@@ -4,6 +4,8 @@ files' headers and against OpenSim's own output for the small leg."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from ik_data import LEG, leg_motion, model_markers, needs_opensim, run_opensim_ik, write_trc
@@ -132,3 +134,18 @@ def test_shared_references_layout(folder, model, trc, setup, reference, tmp_path
         assert _header(ours) == _header(theirs).replace(f"nRows={n}", f"nRows={k}")
         assert read_table(ours).labels == read_table(theirs).labels
     assert opensim_coordinate_order(result.model) == read_table(ref).labels
+
+
+@pytest.mark.parametrize(
+    "model", ["gait10dof18musc/subject01.osim", "rajagopal2016/subject_scaled_walk.osim"]
+)
+def test_coordinate_order_from_the_parsed_model_is_the_files(model):
+    """The joint order kept while parsing gives the order read again from
+    the file (what a model from a conversion falls back to)."""
+    parsed = read_osim(DATA / model)
+    in_tree_order = tuple(j.name for j in parsed.joints)
+    assert sorted(parsed.joints_in_file) == sorted(in_tree_order)
+    assert parsed.joints_in_file != in_tree_order  # so the order matters here
+    assert opensim_coordinate_order(parsed) == opensim_coordinate_order(
+        dataclasses.replace(parsed, joints_in_file=())
+    )
