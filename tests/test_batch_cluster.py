@@ -348,3 +348,27 @@ def test_invalid_trials_alone_need_no_cluster(tmp_path):
     report = run_batch([InvalidTrial("a", "unknown key 'x'")], tmp_path / "out", progress=False)
     assert report.workers == 0 and report.failed == 1
     assert report.rows[0].error == "unknown key 'x'"
+
+
+def test_local_cluster_runs_with_mrsolves_dask_settings():
+    """mrsolve's own LocalCluster: its scheduler and each worker process see
+    LOCAL_CONFIG (no stack-sampling profiler, no work stealing), and the
+    caller's settings are back afterwards."""
+    from mrsolve.ocp.batch.cluster import LOCAL_CONFIG, _client
+
+    def settings():
+        import dask
+
+        return {k: dask.config.get(k) for k in LOCAL_CONFIG}
+
+    before = settings()
+    with _client(2, None) as client:
+        on_workers = client.run(settings)
+        assert len(on_workers) == 2
+        for seen in on_workers.values():
+            assert seen == LOCAL_CONFIG
+        assert client.run_on_scheduler(settings) == LOCAL_CONFIG
+        assert "stealing" not in client.run_on_scheduler(
+            lambda dask_scheduler: list(dask_scheduler.extensions)
+        )
+    assert settings() == before

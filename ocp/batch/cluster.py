@@ -13,6 +13,19 @@ from .worker import WORKER_ENV
 
 #: Waiting for a scheduler to answer, and for its workers to connect [s].
 CONNECT_SECONDS = 30.0
+#: dask settings of mrsolve's own LocalCluster, whose tasks are whole solves
+#: of seconds: no statistical profiler sampling each worker's stack (every
+#: 10 ms by default), no work stealing (the trials are queued largest first
+#: and taken by whichever worker is free), and the event loops' watchdog and
+#: the memory monitor at a slower pace; their idle CPU, which the solves
+#: share the cores with, drops to a quarter. A running scheduler keeps the
+#: user's settings.
+LOCAL_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.scheduler.work-stealing": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 #: Install hint when dask is missing.
 DASK_MISSING = (
     'mrsolve batch needs dask.distributed: pip install "mrsolve[batch]" '
@@ -44,7 +57,10 @@ def _client(workers: int | None, scheduler: str | None):
     import logging
 
     if scheduler is None:
+        import dask
+
         with (
+            dask.config.set(LOCAL_CONFIG),
             distributed.LocalCluster(
                 n_workers=workers or _cpu_count(),
                 threads_per_worker=1,
