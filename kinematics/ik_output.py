@@ -38,7 +38,7 @@ from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.model import Model
 
 from .inverse_kinematics import IKResult
-from .storage import Table, write_sto
+from .storage import Table, write_sto_files
 
 __all__ = [
     "opensim_coordinate_order",
@@ -167,18 +167,15 @@ def write_ik_results(
     needed). Returns the paths written.
 
     Raises:
-        DataFileError: The folder cannot be created or written, or the
-            motion name is not a plain file name.
+        DataFileError: The folder cannot be created or written, the
+            motion name is not a plain file name, or a table holds NaN
+            (nothing is written then).
     """
     out = Path(out_dir)
     if Path(motion_name).name != motion_name or not motion_name:
         raise DataFileError(
             str(out / motion_name), "the motion name must be a file name, without folders"
         )
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise DataFileError(str(out), f"cannot create output folder ({e.strerror})") from e
     stem = Path(motion_name).stem
     files = [
         (motion_name, ik_motion_table(result), MOTION_DESCRIPTION),
@@ -187,13 +184,7 @@ def write_ik_results(
     ]
     if marker_locations:
         files.append((f"{stem}_model_marker_locations.sto", model_marker_table(result), ""))
-    return [
-        write_sto(
-            out / name,
-            table,
-            time_format=_NUMBER,
-            value_format=_NUMBER,
-            description=description,
-        )
-        for name, table, description in files
-    ]
+    number = {"time_format": _NUMBER, "value_format": _NUMBER}
+    return write_sto_files(
+        out, {name: (table, {**number, "description": text}) for name, table, text in files}
+    )

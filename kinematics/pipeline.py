@@ -8,8 +8,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.files import write_atomic
 from mrsolve.models.model import Model
 
 from .external_loads import read_external_loads
@@ -17,7 +15,7 @@ from .filtering import prepare_coordinates
 from .inverse_dynamics import applied_loads, inverse_dynamics
 from .motion import Motion, load_motion
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry
-from .storage import Table, sto_text
+from .storage import Table, write_sto_files
 
 __all__ = [
     "Motion",
@@ -149,13 +147,6 @@ def geometry_files(motion: Motion, geo: PathGeometry, times: np.ndarray) -> dict
 
 
 def write_tables(out_dir: str | Path, tables: dict[str, Table]) -> list[Path]:
-    """Write every table, each file atomically. Every table is rendered and
-    checked (finite values, increasing times) before the first file is
-    written, so data that cannot be written leave no partial set of results."""
-    out = Path(out_dir)
-    texts = {out / name: sto_text(out / name, t) for name, t in tables.items()}
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        return [write_atomic(path, text) for path, text in texts.items()]
-    except OSError as e:
-        raise DataFileError(str(out), f"cannot write the results ({e.strerror or e})") from e
+    """Write every table into `out_dir` (:func:`~mrsolve.kinematics.storage.write_sto_files`:
+    all checked before the first file is written)."""
+    return write_sto_files(out_dir, tables)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,7 +50,7 @@ import numpy as np
 from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.files import write_atomic
 
-__all__ = ["Table", "read_table", "write_sto", "sto_text", "format_sto"]
+__all__ = ["Table", "read_table", "write_sto", "write_sto_files", "sto_text", "format_sto"]
 
 _ENDHEADER = "endheader"
 # Header keys of the older SIMM-style motion files, written "key value".
@@ -500,3 +500,29 @@ def write_sto(
     except OSError as exc:
         raise DataFileError(str(p), f"could not be written: {exc.strerror or exc}") from exc
     return p
+
+
+def write_sto_files(
+    folder: str | os.PathLike[str],
+    tables: Mapping[str, Table | tuple[Table, Mapping[str, Any]]],
+) -> list[Path]:
+    """Write several storage files into `folder` (created if needed), each
+    atomically: file name -> a :class:`Table`, or ``(table, options)`` with
+    :func:`write_sto`'s keyword options. Every file is rendered and checked
+    before the first is written, so data that cannot be written leave no
+    partial set of results. Returns the paths written.
+
+    Raises:
+        DataFileError: A table :func:`write_sto` would refuse (nothing is
+            written then), or the folder cannot be created or written.
+    """
+    out = Path(folder)
+    texts = {}
+    for name, item in tables.items():
+        table, options = item if isinstance(item, tuple) else (item, {})
+        texts[out / name] = sto_text(out / name, table, **options)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        return [write_atomic(path, text) for path, text in texts.items()]
+    except OSError as e:
+        raise DataFileError(str(out), f"cannot write the results ({e.strerror or e})") from e

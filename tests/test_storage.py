@@ -13,7 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mrsolve.kinematics.storage import Table, format_sto, read_table, write_sto
+from mrsolve.kinematics.storage import (
+    Table,
+    format_sto,
+    read_table,
+    write_sto,
+    write_sto_files,
+)
 from mrsolve.models import files
 from mrsolve.models.exceptions import DataFileError
 from shared_data import DATA, needs_data  # noqa: E402
@@ -197,6 +203,12 @@ def test_a_set_of_tables_with_one_unwritable_writes_none(tmp_path: Path) -> None
         write_tables(out, {"a.sto": good, "b.sto": bad})
     assert not out.exists()
     assert [p.name for p in write_tables(out, {"a.sto": good})] == ["a.sto"]
+    # With write_sto's options per file (as the IK results are written).
+    with pytest.raises(DataFileError, match="refusing to write NaN"):
+        write_sto_files(tmp_path / "ik", {"m.mot": (good, {"description": "x\n"}), "e.sto": bad})
+    assert not (tmp_path / "ik").exists()
+    (path,) = write_sto_files(tmp_path / "ik", {"m.mot": (good, {"description": "a note\n"})})
+    assert "inDegrees=no\na note\nendheader" in path.read_text()
 
 
 def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
