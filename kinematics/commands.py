@@ -22,11 +22,11 @@ def _write(a: argparse.Namespace, files: dict, started: float) -> int:
     """Write tables (and text files, by name) into --out."""
     from mrsolve.models.files import ensure_folder, write_atomic
 
-    from .pipeline import write_tables
+    from .storage import write_sto_files
 
     tables = {k: v for k, v in files.items() if not isinstance(v, str)}
     texts = {k: v for k, v in files.items() if isinstance(v, str)}
-    written = write_tables(a.out, tables)
+    written = write_sto_files(a.out, tables)
     written += [write_atomic(ensure_folder(a.out) / k, v) for k, v in texts.items()]
     report_written(written, started)
     return 0

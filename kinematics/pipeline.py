@@ -15,7 +15,7 @@ from .filtering import prepare_coordinates
 from .inverse_dynamics import applied_loads, inverse_dynamics
 from .motion import Motion, load_motion
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry
-from .storage import Table, write_sto_files
+from .storage import Table
 
 __all__ = [
     "Motion",
@@ -24,7 +24,6 @@ __all__ = [
     "inverse_dynamics_table",
     "body_tables",
     "geometry_files",
-    "write_tables",
     "coordinate_splines",
     "generalized_force_label",
 ]
@@ -144,9 +143,3 @@ def geometry_files(motion: Motion, geo: PathGeometry, times: np.ndarray) -> dict
         if np.any(np.abs(arm) > 1e-9):
             out[f"moment_arm_{c}.sto"] = Table(times, names, arm, name=f"moment_arm_{c}")
     return out
-
-
-def write_tables(out_dir: str | Path, tables: dict[str, Table]) -> list[Path]:
-    """Write every table into `out_dir` (:func:`~mrsolve.kinematics.storage.write_sto_files`:
-    all checked before the first file is written)."""
-    return write_sto_files(out_dir, tables)

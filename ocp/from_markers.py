@@ -31,8 +31,9 @@ from pathlib import Path
 from mrsolve.kinematics.ik_output import write_ik_results
 from mrsolve.kinematics.ik_setup import read_ik_setup
 from mrsolve.kinematics.inverse_kinematics import inverse_kinematics
-from mrsolve.kinematics.pipeline import inverse_dynamics_table, load_motion, write_tables
+from mrsolve.kinematics.pipeline import inverse_dynamics_table, load_motion
 from mrsolve.kinematics.scaling import scale_model
+from mrsolve.kinematics.storage import write_sto_files
 from mrsolve.models.files import replace_folder
 from mrsolve.models.osim_writer import write_osim
 
@@ -160,7 +161,7 @@ def run_from_markers(
         begun = time.perf_counter()
         motion = load_motion(model, work / "ik" / "ik.mot")
         tau = inverse_dynamics_table(motion, trial.loads, None, None, trial.cutoff_hz)
-        write_tables(work / "id", {"inverse_dynamics.sto": tau})
+        write_sto_files(work / "id", {"inverse_dynamics.sto": tau})
         stage("id", begun, frames=int(tau.n_rows), coordinates=len(tau.labels))
 
         # 4. the muscle redundancy problem

@@ -194,15 +194,13 @@ def test_write_refuses_nan_and_missing_folder(tmp_path: Path) -> None:
 
 
 def test_a_set_of_tables_with_one_unwritable_writes_none(tmp_path: Path) -> None:
-    from mrsolve.kinematics.pipeline import write_tables
-
     good = Table(np.array([0.0, 1.0]), ("a",), np.array([[1.0], [2.0]]))
     bad = Table(np.array([0.0, 1.0]), ("a",), np.array([[1.0], [np.nan]]))
     out = tmp_path / "out"
     with pytest.raises(DataFileError, match=r"b\.sto: refusing to write NaN"):
-        write_tables(out, {"a.sto": good, "b.sto": bad})
+        write_sto_files(out, {"a.sto": good, "b.sto": bad})
     assert not out.exists()
-    assert [p.name for p in write_tables(out, {"a.sto": good})] == ["a.sto"]
+    assert [p.name for p in write_sto_files(out, {"a.sto": good})] == ["a.sto"]
     # With write_sto's options per file (as the IK results are written).
     with pytest.raises(DataFileError, match="refusing to write NaN"):
         write_sto_files(tmp_path / "ik", {"m.mot": (good, {"description": "x\n"}), "e.sto": bad})

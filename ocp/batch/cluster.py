@@ -17,9 +17,9 @@ CONNECT_SECONDS = 30.0
 #: of seconds: no statistical profiler sampling each worker's stack (every
 #: 10 ms by default), no work stealing (the trials are queued largest first
 #: and taken by whichever worker is free), and the event loops' watchdog and
-#: the memory monitor at a slower pace; their idle CPU, which the solves
-#: share the cores with, drops to a quarter. A running scheduler keeps the
-#: user's settings.
+#: the memory monitor at a slower pace: the cluster's own CPU use, which the
+#: solves share the cores with, is mostly saved. A running scheduler keeps
+#: the user's settings.
 LOCAL_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.scheduler.work-stealing": False,
