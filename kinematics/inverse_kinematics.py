@@ -468,7 +468,10 @@ def _problem(
     skel = Skeleton.from_model(model)
     names, weights = _markers_in_use(model, markers, setup)
     tasks = _coordinate_tasks(model, setup, layout, markers.times[frames])
-    observed = np.stack([markers.marker(n) for n in names], axis=1)[frames]
+    if names:
+        observed = np.stack([markers.marker(n) for n in names], axis=1)[frames]
+    else:
+        observed = np.empty((frames.size, 0, 3))
     _check_determined(markers, setup, names, weights, observed, frames, tasks[0].size, layout)
     problem = _Problem(
         layout,

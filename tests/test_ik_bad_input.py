@@ -128,6 +128,15 @@ def test_too_few_markers_left(leg, trc, tmp_path):
         )
 
 
+def test_no_marker_left(leg, trc, tmp_path):
+    # Every marker task names a marker the .trc lacks: no marker in use at all.
+    setup = write_setup(tmp_path / "s.xml", {"R.Ghost": 1.0, "L.Ghost": 1.0})
+    with pytest.warns(UserWarning, match="R.Ghost, L.Ghost"):
+        _refused(
+            "0 marker.*in use \\(none\\).* cannot determine", inverse_kinematics, leg, trc, setup
+        )
+
+
 def test_coordinate_task_on_an_unknown_coordinate(leg, trc, tmp_path):
     setup = write_setup(
         tmp_path / "s.xml",

@@ -129,6 +129,25 @@ def test_a_placer_time_range_outside_the_trial(folder, capsys):
     assert "<MarkerPlacer> time_range 5 to 6 s lies outside the static trial" in err
 
 
+def test_a_placer_whose_markers_are_all_missing(folder, capsys):
+    # Its tasks name only markers the static trial lacks (OpenSim warns, then
+    # has nothing to place the model with).
+    placer = (
+        "<MarkerPlacer><apply>true</apply><IKTaskSet><objects>"
+        '<IKMarkerTask name="m_ghost"><apply>true</apply><weight>1</weight></IKMarkerTask>'
+        "</objects></IKTaskSet><marker_file>parts_static.trc</marker_file>"
+        "<time_range> 0 0.1</time_range></MarkerPlacer>"
+    )
+    setup = write_parts_setup(folder, placer=placer)
+    out = folder / "out.osim"
+    code = main(["scale", "--setup", str(setup), "--out", str(out)])
+    warning, err = capsys.readouterr().err.strip().splitlines()
+    assert "warning: " in warning and "m_ghost" in warning and "left out" in warning
+    assert code == 2 and err.startswith("mrsolve scale: error: "), err
+    assert "0 marker(s) in use (none)" in err and str(setup) in err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
