@@ -472,6 +472,14 @@ def _problem(
         observed = np.stack([markers.marker(n) for n in names], axis=1)[frames]
     else:
         observed = np.empty((frames.size, 0, 3))
+    absent = [n for n, gap in zip(names, np.isnan(observed).all(axis=(0, 2)), strict=True) if gap]
+    if absent:
+        warnings.warn(
+            f"{markers.source}: marker(s) {', '.join(absent)} have no position in any frame "
+            f"from {markers.times[frames[0]]:g} to {markers.times[frames[-1]]:g} s; they take "
+            "no part",
+            stacklevel=3,
+        )
     _check_determined(markers, setup, names, weights, observed, frames, tasks[0].size, layout)
     problem = _Problem(
         layout,
@@ -487,21 +495,35 @@ def _problem(
 
 def _frames(markers: MarkerTrajectories, setup: IKSetup, t0, t1) -> np.ndarray:
     """Indices of the frames to solve: OpenSim's nearest rows to the start
-    and end of the time range (ties to the later row)."""
+    and end of the time range (ties to the later row). A range reaching
+    beyond the trial is refused (OpenSim would clip it to the trial)."""
     times = markers.times
+    first, last = float(times[0]), float(times[-1])
     lo = setup.time_range[0] if t0 is None else t0
     hi = setup.time_range[1] if t1 is None else t1
-    lo = times[0] if lo == -math.inf else lo
-    hi = times[-1] if hi == math.inf else hi
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise DataFileError(markers.source, f"time range {lo} to {hi} s is not two finite times")
+    given = (
+        f" (the time_range of {setup.source})"
+        if setup.source and t0 is None and t1 is None and setup.time_range != (-math.inf, math.inf)
+        else ""
+    )
+    covers = f"the trial, which covers {first:g} s to {last:g} s"
+    if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf:
+        raise DataFileError(markers.source, f"time range {lo} to {hi} s{given} is not two times")
+    if lo > last + TIME_TOLERANCE:
+        raise DataFileError(markers.source, f"time range starts at {lo:g} s{given}, after {covers}")
+    if hi < first - TIME_TOLERANCE:
+        raise DataFileError(markers.source, f"time range ends at {hi:g} s{given}, before {covers}")
+    lo = first if lo == -math.inf else lo
+    hi = last if hi == math.inf else hi
     if hi < lo:
-        raise DataFileError(markers.source, f"time range ends ({hi} s) before it starts ({lo} s)")
-    if lo < times[0] - TIME_TOLERANCE or hi > times[-1] + TIME_TOLERANCE:
+        raise DataFileError(
+            markers.source, f"time range ends ({hi:g} s) before it starts ({lo:g} s){given}"
+        )
+    if lo < first - TIME_TOLERANCE or hi > last + TIME_TOLERANCE:
         raise DataFileError(
             markers.source,
-            f"time range {lo:g} s to {hi:g} s lies outside the trial, which covers "
-            f"{times[0]:g} s to {times[-1]:g} s",
+            f"time range {lo:g} s to {hi:g} s{given} reaches beyond {covers}; give a range "
+            "within it",
         )
     return np.arange(_nearest(times, lo), _nearest(times, hi) + 1)
 
@@ -550,7 +572,9 @@ def _coordinate_tasks(
     that take part: applied, weight > 0, coordinate not locked."""
     where = setup.source or "setup"
     index, scale, targets = [], [], []
-    table = splines = None
+    # OpenSim reads a named coordinate_file whether or not a task uses it.
+    table = None if setup.coordinate_file is None else read_table(setup.coordinate_file)
+    splines = None
     for task in setup.coordinate_tasks:
         if not task.apply:
             continue
@@ -573,8 +597,7 @@ def _coordinate_tasks(
                     f"IKCoordinateTask {task.name!r} takes its value from_file but the setup "
                     "names no coordinate_file",
                 )
-            if table is None:
-                table = read_table(setup.coordinate_file)
+            if splines is None:
                 rotational = {k.name for k in model.coordinates if k.motion_type == "rotational"}
                 splines = prepare_table(table, None, rotational)
             if task.name not in table.labels:

@@ -35,6 +35,10 @@ __all__ = ["MarkerTrajectories", "read_trc"]
 #: Length of one unit of the Units header, in [m].
 _UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "dm": 1e-1, "m": 1.0}
 
+#: Farthest a marker coordinate may be from the origin [m]: a larger (or
+#: infinite) value is an export fault, not a position in a laboratory.
+LARGEST_POSITION = 1e6
+
 
 @dataclass(frozen=True, eq=False)
 class MarkerTrajectories:
@@ -104,13 +108,20 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
     if not p.is_file():
         raise DataFileError(str(p), "file not found (expected a .trc marker file)")
     try:
-        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
+        lines = p.read_text(encoding="utf-8-sig", errors="replace").splitlines()
     except OSError as exc:
         raise DataFileError(str(p), f"cannot be read: {exc.strerror}") from exc
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise DataFileError(
             str(p), "line 1 does not start with 'PathFileType'; expected a TRC header of 5 lines"
         )
+    for i in (1, 2):
+        if any(len(c.split()) > 1 for c in _cells(lines[i])):
+            raise DataFileError(
+                str(p),
+                f"line {i + 1} separates its cells with spaces; a TRC file separates them with "
+                "tabs (as OpenSim's TRCFileAdapter reads it)",
+            )
     keys = [c for c in _cells(lines[1]) if c]
     values = [c for c in _cells(lines[2]) if c]
     if len(keys) != len(values):
@@ -142,6 +153,11 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
     if len(labels) < 2 or labels[0] != "Frame#":
         raise DataFileError(str(p), "line 4 should start with 'Frame#' and 'Time'")
     names = tuple(labels[2:])
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise DataFileError(
+            str(p), f"line 4 names marker(s) {', '.join(twice)} more than once; names must differ"
+        )
     if len(names) != n_markers:
         raise DataFileError(
             str(p), f"line 4 names {len(names)} markers but NumMarkers is {n_markers}"
@@ -161,6 +177,7 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
         positions[np.isnan(positions).any(axis=2)] = np.nan
     else:
         frames, times, positions = _rows(p, lines, first, last, names, scale)
+    _check_finite(p, first, times, positions, names)
     positions.setflags(write=False)
     return MarkerTrajectories(
         times=np.array(times),
@@ -171,6 +188,27 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
         frames=np.array(frames),
         metadata=meta,
         source=str(p),
+    )
+
+
+def _check_finite(p: Path, first: int, times, positions, names) -> None:
+    """Refuse an infinite time, or a coordinate that is infinite or farther
+    than :data:`LARGEST_POSITION` from the origin (NaN is a gap)."""
+    bad_time = ~np.isfinite(np.asarray(times))
+    far = np.abs(np.nan_to_num(positions, nan=0.0)) > LARGEST_POSITION
+    if not (bad_time.any() or far.any()):
+        return
+    row = int(np.flatnonzero(bad_time | far.any(axis=(1, 2)))[0])
+    line = first + row + 1  # data rows follow each other from line `first` + 1
+    if bad_time[row]:
+        raise DataFileError(str(p), f"line {line}: time {times[row]} is not finite")
+    c = int(np.flatnonzero(far[row].ravel())[0])
+    value = positions[row].ravel()[c]
+    raise DataFileError(
+        str(p),
+        f"line {line}, marker '{names[c // 3]}' {'XYZ'[c % 3]}: "
+        f"{'not finite' if np.isinf(value) else f'{value:g} m from the origin'}; a marker lies "
+        f"within {LARGEST_POSITION:g} m of it (a missing one is a blank cell)",
     )
 
 

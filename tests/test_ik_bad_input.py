@@ -98,15 +98,29 @@ def test_nan_written_as_text_is_a_gap(leg, motion, tmp_path):
 # ---- the time range ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("t0, t1", [(-0.5, 0.1), (0.0, 0.5), (0.3, 0.1)])
-def test_time_range_outside_the_trial(leg, trc, t0, t1):
-    what = "before it starts" if t1 < t0 else "lies outside the trial, which covers 0 s to 0.2 s"
+COVERS = "the trial, which covers 0 s to 0.2 s"
+
+
+@pytest.mark.parametrize(
+    "t0, t1, what",
+    [
+        (-0.5, 0.1, f"time range -0.5 s to 0.1 s reaches beyond {COVERS}"),
+        (0.0, 0.5, f"time range 0 s to 0.5 s reaches beyond {COVERS}"),
+        (0.3, 0.1, "starts at 0.3 s, after"),
+        (0.15, 0.1, r"ends \(0.1 s\) before it starts \(0.15 s\)"),
+        (0.5, None, f"time range starts at 0.5 s, after {COVERS}"),
+        (None, -1.0, f"time range ends at -1 s, before {COVERS}"),
+        (float("nan"), None, "is not two times"),
+    ],
+)
+def test_time_range_outside_the_trial(leg, trc, t0, t1, what):
     _refused(what, inverse_kinematics, leg, trc, t0=t0, t1=t1)
 
 
 def test_setup_time_range_outside_the_trial(leg, trc, tmp_path):
     setup = write_setup(tmp_path / "s.xml", {"SACR": 1}, time_range=(0, 3))
-    _refused("lies outside the trial", inverse_kinematics, leg, trc, setup)
+    error = _refused("reaches beyond the trial", inverse_kinematics, leg, trc, setup)
+    assert f"(the time_range of {setup})" in str(error)
 
 
 # ---- the setup --------------------------------------------------------------------------
@@ -135,6 +149,24 @@ def test_no_marker_left(leg, trc, tmp_path):
         _refused(
             "0 marker.*in use \\(none\\).* cannot determine", inverse_kinematics, leg, trc, setup
         )
+
+
+def test_a_marker_missing_in_every_frame_is_named(leg, motion, tmp_path):
+    times, names, positions = motion
+    positions = positions.copy()
+    positions[:, names.index("PATELLA")] = np.nan
+    path = write_trc(tmp_path / "gap.trc", times, names, positions)
+    with pytest.warns(UserWarning, match="PATELLA have no position in any frame from 0 to 0.2 s"):
+        result = inverse_kinematics(leg, path)
+    assert result.converged.all()
+
+
+def test_a_missing_coordinate_file(leg, trc, tmp_path):
+    # OpenSim reads a named coordinate_file even when no task takes values from it.
+    weights = {m.name: 1.0 for m in leg.markers}
+    extra = "<coordinate_file>nowhere.mot</coordinate_file>"
+    setup = write_setup(tmp_path / "s.xml", weights, extra=extra)
+    _refused("nowhere.mot: file not found", inverse_kinematics, leg, trc, setup)
 
 
 def test_coordinate_task_on_an_unknown_coordinate(leg, trc, tmp_path):

@@ -106,14 +106,54 @@ def test_blank_cells_make_the_marker_nan(tmp_path: Path) -> None:
             HEADER.replace("PathFileType", "Hello"),
             r"does not start with 'PathFileType'",
         ),
+        (
+            "1\t0\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t2\t3\t4\tinf\t6\n",
+            HEADER,
+            r"line 8, marker 'B' Y: not finite",
+        ),
+        (
+            "1\t0\t1\t2\t3\t4\t5\t1e308\n",
+            HEADER,
+            r"line 7, marker 'B' Z: 1e\+305 m from the origin",
+        ),
+        ("1\tinf\t1\t2\t3\t4\t5\t6\n", HEADER, r"line 7: time inf is not finite"),
+        (
+            "1\t0\t1\t2\t3\t4\t5\t6\n",
+            HEADER.replace("\tB\t", "\tA\t"),
+            r"line 4 names marker\(s\) A more than once",
+        ),
+        (
+            "1\t0\t1\t2\t3\t4\t5\t6\n",
+            HEADER.replace("Rate\t", "Rate ").replace("\tNum", " Num").replace("\tUnits", " Units"),
+            r"line 2 separates its cells with spaces; a TRC file separates them with tabs",
+        ),
     ],
-    ids=["non-numeric", "long-row", "time-order", "empty", "units", "num-markers", "not-trc"],
+    ids=[
+        "non-numeric",
+        "long-row",
+        "time-order",
+        "empty",
+        "units",
+        "num-markers",
+        "not-trc",
+        "inf",
+        "huge",
+        "inf-time",
+        "duplicate",
+        "spaces",
+    ],
 )
 def test_bad_files(tmp_path: Path, body: str, header: str, pattern: str) -> None:
     p = _write(tmp_path, body, header)
     with pytest.raises(DataFileError, match=pattern) as exc:
         read_trc(p)
     assert exc.value.path == str(p)
+
+
+def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
+    p = tmp_path / "bom.trc"
+    p.write_bytes(b"\xef\xbb\xbf" + (HEADER + "1\t0.00\t1\t2\t3\t4\t5\t6\n").encode())
+    assert read_trc(p).names == ("A", "B")
 
 
 def test_missing_file_and_marker(tmp_path: Path) -> None:
