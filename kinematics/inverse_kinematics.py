@@ -85,6 +85,7 @@ from .trc import MarkerTrajectories, read_trc
 __all__ = [
     "GRADIENT_TOLERANCE",
     "IKResult",
+    "frames_in_range",
     "inverse_kinematics",
 ]
 
@@ -463,7 +464,7 @@ def _problem(
 ) -> tuple[_Problem, np.ndarray]:
     """The problem of the frames within the time range, and their indices
     in `markers`; checks the inputs."""
-    frames = _frames(markers, setup, t0, t1)
+    frames = frames_in_range(markers, setup, t0, t1)
     layout = _layout(model, setup)
     skel = Skeleton.from_model(model)
     names, weights = _markers_in_use(model, markers, setup)
@@ -493,10 +494,21 @@ def _problem(
     return problem, frames
 
 
-def _frames(markers: MarkerTrajectories, setup: IKSetup, t0, t1) -> np.ndarray:
-    """Indices of the frames to solve: OpenSim's nearest rows to the start
-    and end of the time range (ties to the later row). A range reaching
-    beyond the trial is refused (OpenSim would clip it to the trial)."""
+def frames_in_range(
+    markers: MarkerTrajectories,
+    setup: IKSetup | None = None,
+    t0: float | None = None,
+    t1: float | None = None,
+) -> np.ndarray:
+    """Indices (into `markers`) of the frames :func:`inverse_kinematics`
+    solves: OpenSim's nearest rows to the start and end of the time range
+    (`t0`, `t1` [s], else the setup's; ties to the later row).
+
+    Raises:
+        DataFileError: A range that is not two times, ends before it starts
+            or reaches beyond the trial (OpenSim would clip it to the trial).
+    """
+    setup = setup or IKSetup()
     times = markers.times
     first, last = float(times[0]), float(times[-1])
     lo = setup.time_range[0] if t0 is None else t0

@@ -21,20 +21,29 @@ output folder, written whole at the end:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import tempfile
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from mrsolve.kinematics.ik_output import write_ik_results
-from mrsolve.kinematics.ik_setup import read_ik_setup
-from mrsolve.kinematics.inverse_kinematics import inverse_kinematics
+from mrsolve.kinematics.ik_setup import IKSetup, read_ik_setup
+from mrsolve.kinematics.inverse_kinematics import (
+    TIME_TOLERANCE,
+    frames_in_range,
+    inverse_kinematics,
+)
 from mrsolve.kinematics.pipeline import inverse_dynamics_table, load_motion
+from mrsolve.kinematics.scale_setup import read_scale_setup
 from mrsolve.kinematics.scaling import scale_model
 from mrsolve.kinematics.storage import write_sto_files
-from mrsolve.models.files import replace_folder
+from mrsolve.kinematics.trc import MarkerTrajectories, read_trc
+from mrsolve.models.exceptions import DataFileError, OptionError
+from mrsolve.models.files import ensure_folder, replace_folder
+from mrsolve.models.osim import read_osim
 from mrsolve.models.osim_writer import write_osim
 
 from .output import is_output_folder, solution_files
@@ -109,12 +118,11 @@ def run_from_markers(
     `solve_options`: :func:`~mrsolve.ocp.solver.solve`'s keyword arguments
     (formulation, intervals, guess, ...); `say` gets each stage's lines."""
     out = Path(out)
+    final = out.resolve()
     stages: list[dict] = []
     started = time.perf_counter()
-    parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=parent, prefix=f".{out.name}.work.") as work:
-        work = Path(work)
+    problem_spec, markers, ik_setup = _check_trial(trial, final, spec)
+    with _work_folder(out) as work:
 
         def stage(name: str, begun: float, **found) -> None:
             seconds = time.perf_counter() - begun
@@ -137,7 +145,6 @@ def run_from_markers(
 
         # 2. inverse kinematics
         begun = time.perf_counter()
-        setup = read_ik_setup(trial.ik_setup) if trial.ik_setup else None
         say(f"ik: {trial.markers}")
         last_report = [0.0]
 
@@ -147,7 +154,7 @@ def run_from_markers(
                 last_report[0] = now
                 say(f"  inverse kinematics: {done} of {total} frames")
 
-        ik = inverse_kinematics(model, trial.markers, setup, None, None, frames)
+        ik = inverse_kinematics(model, markers, ik_setup, None, None, frames)
         write_ik_results(work / "ik", ik, "ik.mot")
         stage(
             "ik",
@@ -166,17 +173,12 @@ def run_from_markers(
 
         # 4. the muscle redundancy problem
         begun = time.perf_counter()
-        problem_spec = ProblemSpec(
+        working = problem_spec.with_(
             model=model,
-            motion=work / "ik" / "ik.mot",
-            id_file=work / "id" / "inverse_dynamics.sto",
-            coordinates=trial.coordinates,
-            t0=trial.t0,
-            t1=trial.t1,
-            cutoff_hz=trial.cutoff_hz,
-            **(spec or {}),
+            motion=str(work / "ik" / "ik.mot"),
+            id_file=str(work / "id" / "inverse_dynamics.sto"),
         )
-        problem = build_problem(problem_spec, motion)
+        problem = build_problem(working, motion)
         say(
             f"solve: {problem.n_muscles} muscles, {', '.join(problem.coordinates)}, "
             f"{problem.t0} s to {problem.t1} s"
@@ -197,15 +199,7 @@ def run_from_markers(
             for path in sorted((work / name).rglob("*")):
                 if path.is_file():
                     files[str(path.relative_to(work))] = path.read_bytes()
-        final = out.resolve()
-        moved = problem_spec.with_(
-            model=str(final / Path(model).relative_to(work)),
-            motion=str(final / "ik" / "ik.mot"),
-            id_file=str(final / "id" / "inverse_dynamics.sto"),
-        )
-        recorded = sol.problem.with_(spec=moved)
-        from dataclasses import replace
-
+        recorded = sol.problem.with_(spec=problem_spec)
         recorded_sol = replace(sol, transcribed=replace(sol.transcribed, problem=recorded))
         for key, text in solution_files(out / "solve", recorded_sol).items():
             files[f"solve/{key}"] = text
@@ -227,3 +221,60 @@ def run_from_markers(
         files["summary.json"] = json.dumps(summary, indent=1) + "\n"
         written = replace_folder(out, files, is_output_folder)
     return FromMarkers(recorded_sol, tuple(stages), tuple(written))
+
+
+def _check_trial(
+    trial: MarkerTrial, final: Path, spec: dict | None
+) -> tuple[ProblemSpec, MarkerTrajectories, IKSetup | None]:
+    """Refuse, before the first stage runs, what a later one would: the
+    problem's options (its spec, with the paths it will have in the final
+    folder), a window outside the motion inverse kinematics will give,
+    coordinates or muscles the generic model lacks (scaling keeps the
+    names). Returns the spec, the trial's markers and its IK setup."""
+    scaled = final / "scale" / "model_scaled.osim" if trial.scale_setups else trial.model
+    problem_spec = ProblemSpec(
+        model=str(scaled),
+        motion=str(final / "ik" / "ik.mot"),
+        id_file=str(final / "id" / "inverse_dynamics.sto"),
+        coordinates=trial.coordinates,
+        t0=trial.t0,
+        t1=trial.t1,
+        cutoff_hz=trial.cutoff_hz,
+        **(spec or {}),
+    )
+    markers = read_trc(trial.markers)
+    ik_setup = read_ik_setup(trial.ik_setup) if trial.ik_setup else None
+    times = markers.times[frames_in_range(markers, ik_setup)]
+    first, last = float(times[0]), float(times[-1])
+    for name in ("t0", "t1"):
+        value = getattr(trial, name)
+        if value is not None and not first - TIME_TOLERANCE <= value <= last + TIME_TOLERANCE:
+            source = ik_setup.source if ik_setup and ik_setup.source else markers.source
+            raise OptionError(
+                name, value, f"a time the motion covers: {first:g} to {last:g} s ({source})"
+            )
+    generic = trial.model
+    if generic is None and trial.scale_setups:
+        generic = read_scale_setup(trial.scale_setups[0]).model_file
+    if generic is not None:
+        model = read_osim(generic)
+        for name in problem_spec.coordinates:
+            if name not in model.coordinate_names:
+                raise OptionError("coordinates", name, f"coordinates of {model.source}")
+        muscles = {m.name for m in model.muscles}
+        for name in problem_spec.muscles or ():
+            if name not in muscles:
+                raise OptionError("muscles", name, f"muscles of {model.source}")
+    return problem_spec, markers, ik_setup
+
+
+@contextlib.contextmanager
+def _work_folder(out: Path) -> Iterator[Path]:
+    """A temporary folder beside `out` for the stages' files, removed after."""
+    parent = ensure_folder(out.resolve().parent)
+    try:
+        work = tempfile.TemporaryDirectory(dir=parent, prefix=f".{out.name}.work.")
+    except OSError as e:
+        raise DataFileError(str(out), f"cannot write the results ({e.strerror or e})") from e
+    with work as path:
+        yield Path(path)

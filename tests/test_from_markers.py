@@ -87,3 +87,46 @@ def test_own_files_and_bad_input(tmp_path, capsys):
     assert len(errors) == 1 and "missing.trc" in errors[0], captured.err
     assert not (tmp_path / "out").exists()
     assert [p.name for p in tmp_path.iterdir()] == []  # no work folder left behind
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("--coordinates", "knee_flexion_r"), "coordinates: 'knee_flexion_r' is not allowed"),
+        (("--muscles", "vasint_r,foo_r"), "muscles: 'foo_r' is not allowed"),
+        (("--t1", "6"), "t1: 6.0 is not allowed; expected a time the motion covers: 0 to 2.37 s"),
+        (("--t0", "1.5"), "t1: 1.412 is not allowed; expected a time after t0 = 1.5 s"),
+    ],
+)
+def test_options_the_last_stage_refuses_are_refused_first(tmp_path, capsys, change, message):
+    # Refused before scaling, with the user's files named (not the stages'
+    # files in the work folder, which is gone by then).
+    folder = DATA / "rajagopal2016"
+    options = {
+        "--scale-setup": str(folder / "setups" / "scale_setup_walk_scaleOnly.xml"),
+        "--markers": str(folder / "motion_capture_walk.trc"),
+        "--ik-setup": str(folder / "setups" / "ik_setup_walk.xml"),
+        "--loads": str(folder / "grf_walk.xml"),
+        "--coordinates": "knee_angle_r,ankle_angle_r",
+        "--t0": "0.268",
+        "--t1": "1.412",
+        "--out": str(tmp_path / "out"),
+    }
+    options[change[0]] = change[1]
+    argv = ["from-markers", "--quiet", *[x for item in options.items() for x in item]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mrsolve from-markers: error: ") and "\n" not in err, err
+    assert message in err and ".work." not in err
+    if change[0] in ("--coordinates", "--muscles"):
+        assert "Rajagopal2016.osim" in err
+    assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def test_an_output_folder_that_cannot_be_made(tmp_path, capsys):
+    (tmp_path / "a_file").write_text("")
+    argv = ["run", "--example", "rajagopal2016", "--from-markers", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path / "a_file" / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    expected = f"{tmp_path / 'a_file'}: is a file; give a folder for the output"
+    assert err == f"mrsolve run: error: {expected}"
