@@ -226,6 +226,8 @@ def us_tracking() -> Study:
     med_gas_l and lat_gas_l (one factor each, 0.7 to 1.5), tracking
     med_gas_l's measured fiber length (weight 1) on the left ankle, knee
     and hip; trials 3 and 5 held out."""
+    from .study import Study  # not at import: ocp.study loads the solver
+
     folder = data_dir() / "us_tracking"
     groups = (
         ParameterGroup("kT", ("med_gas_l", "lat_gas_l", "soleus_l"), (0.2, 1.2)),

@@ -400,6 +400,17 @@ def test_us_column_of_no_muscle(capsys, us_case):
 # ---- mrsolve estimate -------------------------------------------------------------------
 
 
+def test_the_us_tracking_example_builds():
+    # `mrsolve run --example us_tracking` (the solves themselves take a minute,
+    # benchmarks/estimation_speed.py runs them).
+    from mrsolve.ocp.examples import STUDIES
+
+    study = STUDIES["us_tracking"]()
+    assert [name for name, _ in study.trials] == ["trial_1", "trial_2", "trial_4"]
+    assert [name for name, _ in study.validation] == ["trial_3", "trial_5"]
+    assert all(Path(spec.motion).is_file() for _, spec in study.trials + study.validation)
+
+
 def test_estimate_command(tmp_path, capsys):
     """Two estimation trials (halves of us_tracking's trial 1) and a
     held-out one (part of trial 2): the folder's summary carries the
