@@ -13,10 +13,13 @@ their figures are in ``benchmarks/history.md``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import signal
+import threading
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -243,8 +246,7 @@ def nlpsol_inputs(
         # overflows; CasADi's warning for each of them is noise to the user.
         "show_eval_warnings": False,
     }
-    if options.progress is not None:
-        opts["iteration_callback"] = _IterationCallback(t, options.progress)
+    opts["iteration_callback"] = _IterationCallback(t, options.progress)
     if options.derivatives == "casadi":
         return t.nlp, opts
     ds = []
@@ -273,9 +275,10 @@ def _say_compiling() -> None:
 
 class _IterationCallback(ca.Callback):
     """Calls ``progress(iteration, objective, largest violation)`` after
-    each IPOPT iteration."""
+    each IPOPT iteration (when given), and asks IPOPT to stop once Ctrl-C
+    is noted (:func:`_deferred_interrupt`)."""
 
-    def __init__(self, t: Transcribed, progress: Callable[[int, float, float], None]):
+    def __init__(self, t: Transcribed, progress: Callable[[int, float, float], None] | None):
         ca.Callback.__init__(self)
         self.nx, self.ng = t.n_w, t.n_g
         self.violation = t.violation
@@ -300,7 +303,7 @@ class _IterationCallback(ca.Callback):
         name = ca.nlpsol_out(i)
         if name == "f":
             return ca.Sparsity.scalar()
-        if name == "g":
+        if name == "g" and self.progress is not None:
             return ca.Sparsity.dense(self.ng)
         return ca.Sparsity(0, 0)
 
@@ -312,19 +315,65 @@ class _IterationCallback(ca.Callback):
         # iteration is costly for thousands of constraints).
         names = ca.nlpsol_out()
         f = np.frombuffer(arg[names.index("f")], dtype=float)[0]
-        self._report(f, np.frombuffer(arg[names.index("g")], dtype=float))
-        np.frombuffer(res[0], dtype=float)[:] = 0.0
+        g = None if self.progress is None else np.frombuffer(arg[names.index("g")], dtype=float)
+        stop = self._report(f, g)
+        np.frombuffer(res[0], dtype=float)[:] = stop
         return 0
 
     def eval(self, arg):  # CasADi without buffer callbacks
         names = ca.nlpsol_out()
-        self._report(float(arg[names.index("f")]), np.asarray(arg[names.index("g")]))
-        return [0]
+        g = None if self.progress is None else np.asarray(arg[names.index("g")])
+        return [self._report(float(arg[names.index("f")]), g)]
 
-    def _report(self, f: float, g: np.ndarray) -> None:
-        self.count += 1
-        v = self.violation(g)
-        self.progress(self.count, float(f), float(np.abs(v).max()) if v.size else 0.0)
+    def _report(self, f: float, g: np.ndarray | None) -> float:
+        """1.0 (IPOPT stops) once interrupted, else 0.0."""
+        try:
+            self.count += 1
+            if self.progress is not None:
+                v = self.violation(g)
+                self.progress(self.count, float(f), float(np.abs(v).max()) if v.size else 0.0)
+        except KeyboardInterrupt:  # where Ctrl-C is not deferred (another thread)
+            _INTERRUPT.requested = True
+        return float(_INTERRUPT.requested)
+
+
+class _Interrupt:
+    """Whether Ctrl-C came while IPOPT ran."""
+
+    requested = False
+
+
+_INTERRUPT = _Interrupt()
+
+
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[None]:
+    """Run the block with Ctrl-C noted instead of raised, and raise
+    KeyboardInterrupt after it when it came.
+
+    Raised inside IPOPT's run, KeyboardInterrupt would stop it in one of
+    CasADi's Python callbacks (the assembled derivatives, the progress),
+    which CasADi reports as a failed solve (``NonIpopt_Exception_Thrown``)
+    whose iterate would then replace the earlier results: the iteration
+    callback asks IPOPT to stop instead, and the caller gets the
+    interrupt. Outside the main thread (or with a handler of the caller's)
+    signals are left alone."""
+    plain = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if threading.current_thread() is not threading.main_thread() or not plain:
+        yield
+    else:
+
+        def note(_signum, _frame) -> None:
+            _INTERRUPT.requested = True
+
+        signal.signal(signal.SIGINT, note)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _INTERRUPT.requested:
+        _INTERRUPT.requested = False
+        raise KeyboardInterrupt
 
 
 class Solver:
@@ -366,7 +415,8 @@ class Solver:
         if multipliers is not None:
             kw["lam_x0"], kw["lam_g0"] = multipliers.lam_x, multipliers.lam_g
         started = time.perf_counter()
-        res = self._nlpsol(**kw)
+        with _deferred_interrupt():
+            res = self._nlpsol(**kw)
         seconds = time.perf_counter() - started
         stats = self._nlpsol.stats()
         return Solution(

@@ -5,6 +5,8 @@ CasADi has no buffer callbacks, from copies)."""
 
 from __future__ import annotations
 
+import signal
+
 import pytest
 from mrsolve.ocp.solver import SolverOptions, _IterationCallback, solve
 from shared_data import example_problem
@@ -30,3 +32,29 @@ def test_progress_reports_every_iteration(problem, buffers, monkeypatch):
     assert objective == pytest.approx(sol.objective, rel=1e-12)
     assert 0.0 <= violation < 1e-5  # IPOPT's constr_viol_tol at the optimum
     assert seen[0][2] > violation  # the start violates the dynamics
+
+
+@pytest.mark.parametrize("progress", [True, False], ids=["progress", "quiet"])
+def test_ctrl_c_stops_ipopt_and_reaches_the_caller(problem, progress, monkeypatch):
+    # Ctrl-C (SIGINT) during the third iteration's report: IPOPT stops at the
+    # end of it and the caller gets KeyboardInterrupt, not a failed solution
+    # (which the command line would write over an earlier result).
+    seen = []
+    report = _IterationCallback._report
+
+    def interrupted_at_three(self, f, g):
+        seen.append(self.count + 1)
+        if self.count + 1 == 3:
+            signal.raise_signal(signal.SIGINT)  # its handler runs in this thread
+        return report(self, f, g)
+
+    monkeypatch.setattr(_IterationCallback, "_report", interrupted_at_three)
+    rows = []
+    options = SolverOptions(
+        verbose=False, progress=(lambda *r: rows.append(r)) if progress else None
+    )
+    with pytest.raises(KeyboardInterrupt):
+        solve(problem, intervals=25, options=options)
+    assert seen == [1, 2, 3]  # IPOPT stopped where it was asked to
+    assert len(rows) == (3 if progress else 0)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
