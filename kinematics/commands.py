@@ -6,10 +6,66 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from fnmatch import fnmatch
+from pathlib import Path
 
 from mrsolve.models.commandline import add_flags, output_folder, report_written
+from mrsolve.models.exceptions import DataFileError, OptionError
 
 __all__ = ["register"]
+
+
+#: The files each command writes into --out (shell patterns). A folder
+#: holding only these holds an earlier run's output and is replaced as a
+#: whole (no moment-arm file of another model stays behind); a folder holding
+#: any other file is refused.
+_OUTPUTS = {
+    "geometry": (
+        "muscle_tendon_length.sto",
+        "muscle_tendon_velocity.sto",
+        "moment_arm_*.sto",
+        "path_switches.json",
+    ),
+    "id": ("inverse_dynamics.sto",),
+    "fk": ("body_origins.sto", "body_rotations.sto"),
+}
+
+
+def _out(path: str, expected: str = "the name of a folder for the results") -> str:
+    """--out, refused when empty (it would name the current folder)."""
+    if not path.strip():
+        raise OptionError("--out", path, f"{expected} ('' names the current folder)")
+    return path
+
+
+def _foreign(command: str, folder: Path) -> list[str]:
+    """The entries of `folder` that `command` does not write."""
+    return sorted(
+        e.name
+        for e in folder.iterdir()
+        if not (e.is_file() and any(fnmatch(e.name, pat) for pat in _OUTPUTS[command]))
+    )
+
+
+def _results_folder(command: str, path: str) -> Path:
+    """--out of `command`, checked before any work: a new or empty folder,
+    or one holding only an earlier output of `command` (DataFileError)."""
+    out = output_folder(_out(path))
+    # The folder is replaced as a whole: never the one we stand in, or the root.
+    if out.resolve() == Path.cwd().resolve() or not out.resolve().name:
+        what = "the current folder" if out.resolve() == Path.cwd().resolve() else "the root folder"
+        raise DataFileError(str(out), f"is {what}; give a folder for the results")
+    if out.is_dir():
+        others = _foreign(command, out)
+        if others:
+            listed = ", ".join(others[:3]) + (" ..." if len(others) > 3 else "")
+            raise DataFileError(
+                str(out),
+                f"holds {listed}, which mrsolve {command} does not write; choose a new or empty "
+                f"folder (or one holding only an earlier mrsolve {command} output, which is "
+                "replaced)",
+            )
+    return out
 
 
 def _motion(a: argparse.Namespace):
@@ -18,16 +74,20 @@ def _motion(a: argparse.Namespace):
     return load_motion(a.model, a.ik, ignore_unsupported=a.ignore_unsupported)
 
 
-def _write(a: argparse.Namespace, files: dict, started: float) -> int:
-    """Write tables (and text files, by name) into --out."""
-    from mrsolve.models.files import ensure_folder, write_atomic
+def _write(command: str, out: Path, files: dict, started: float) -> int:
+    """Make `out` hold exactly `files` (name -> Table or text): every table
+    is rendered and checked first, then the folder is replaced as a whole
+    (:func:`~mrsolve.models.files.replace_folder`)."""
+    from mrsolve.models.files import replace_folder
 
-    from .storage import write_sto_files
+    from .storage import sto_file_texts
 
-    tables = {k: v for k, v in files.items() if not isinstance(v, str)}
-    texts = {k: v for k, v in files.items() if isinstance(v, str)}
-    written = write_sto_files(a.out, tables)
-    written += [write_atomic(ensure_folder(a.out) / k, v) for k, v in texts.items()]
+    texts = sto_file_texts(out, {k: v for k, v in files.items() if not isinstance(v, str)})
+    texts.update({k: v for k, v in files.items() if isinstance(v, str)})
+    try:
+        written = replace_folder(out, texts, lambda folder: not _foreign(command, folder))
+    except OSError as e:
+        raise DataFileError(str(out), f"cannot write the results ({e.strerror or e})") from e
     report_written(written, started)
     return 0
 
@@ -38,7 +98,7 @@ def _geometry(a: argparse.Namespace) -> int:
     from .pipeline import geometry_files, geometry_tables
 
     started = time.perf_counter()
-    output_folder(a.out)
+    out = _results_folder("geometry", a.out)
     cutoff = cutoff_frequency(a.cutoff)
     motion = _motion(a)
     geo, times = geometry_tables(motion, a.t0, a.t1, cutoff)
@@ -49,7 +109,7 @@ def _geometry(a: argparse.Namespace) -> int:
     files = geometry_files(motion, geo, times)
     if rows:
         files["path_switches.json"] = json.dumps(rows, indent=1) + "\n"
-    return _write(a, files, started)
+    return _write("geometry", out, files, started)
 
 
 def _id(a: argparse.Namespace) -> int:
@@ -57,21 +117,22 @@ def _id(a: argparse.Namespace) -> int:
     from .pipeline import inverse_dynamics_table
 
     started = time.perf_counter()
-    output_folder(a.out)
+    out = _results_folder("id", a.out)
     cutoff = cutoff_frequency(a.cutoff)
     motion = _motion(a)
     table = inverse_dynamics_table(motion, a.loads, a.t0, a.t1, cutoff)
     print(f"{table.n_rows} frames, {len(table.labels)} coordinates")
-    return _write(a, {"inverse_dynamics.sto": table}, started)
+    return _write("id", out, {"inverse_dynamics.sto": table}, started)
 
 
 def _fk(a: argparse.Namespace) -> int:
     from .pipeline import body_tables
 
     started = time.perf_counter()
-    output_folder(a.out)
+    out = _results_folder("fk", a.out)
     origins, rotations = body_tables(_motion(a), a.t0, a.t1)
-    return _write(a, {"body_origins.sto": origins, "body_rotations.sto": rotations}, started)
+    files = {"body_origins.sto": origins, "body_rotations.sto": rotations}
+    return _write("fk", out, files, started)
 
 
 class _Progress:
@@ -95,7 +156,7 @@ def _ik(a: argparse.Namespace) -> int:
     from .inverse_kinematics import inverse_kinematics
 
     started = time.perf_counter()
-    out = output_folder(a.out)
+    out = output_folder(_out(a.out))
     setup = read_ik_setup(a.setup) if a.setup else None
     model = a.model or (setup.model_file if setup else None)
     markers = a.markers or (setup.marker_file if setup else None)
@@ -122,11 +183,15 @@ def _scale(a: argparse.Namespace) -> int:
     from .scaling import scale_model
 
     started = time.perf_counter()
-    out = output_file(a.out, ".osim")
+    out = output_file(_out(a.out, "a file name ending in .osim"), ".osim")
     say = (lambda _line: None) if a.quiet else (lambda line: print(line, flush=True))
     result = scale_model(a.setup, a.model, say, static_pose=a.static_pose)
     ensure_folder(out.resolve().parent)
-    report_written([write_osim(result.document, out)], started)
+    try:
+        written = write_osim(result.document, out)
+    except OSError as e:
+        raise DataFileError(str(out), f"cannot write the scaled model ({e.strerror or e})") from e
+    report_written([written], started)
     return 0
 
 

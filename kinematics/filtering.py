@@ -54,6 +54,7 @@ from .storage import Table
 
 __all__ = [
     "cutoff_frequency",
+    "frames_needed",
     "DEG_TO_RAD",
     "NaturalSpline",
     "CoordinateSplines",
@@ -377,6 +378,16 @@ def cutoff_frequency(cutoff_hz: float | None) -> float | None:
             "flatten the motion",
         )
     return value if value > 0 else None
+
+
+def frames_needed(cutoff_hz: float | None) -> int:
+    """The fewest samples :func:`prepare_coordinates` takes: the quintic
+    spline needs 6 knots; with a cutoff the pad of ``n // 2`` at each end
+    makes them, from 4 samples on (padded to 8)."""
+    knots = COORDINATE_SPLINE_DEGREE + 1
+    if cutoff_frequency(cutoff_hz) is None:
+        return knots
+    return next(n for n in range(2, knots + 1) if n + 2 * (n // 2) >= knots)
 
 
 def prepare_coordinates(

@@ -14,6 +14,7 @@ built when first used (a solve whose geometry is cached never builds it).
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 from functools import cached_property
@@ -31,7 +32,12 @@ from .storage import Table, read_table
 if TYPE_CHECKING:
     from .skeleton import Skeleton
 
-__all__ = ["coordinate_values", "check_motion", "Motion", "load_motion"]
+__all__ = ["coordinate_values", "check_motion", "Motion", "load_motion", "IMPLAUSIBLE_COORDINATE"]
+
+#: The largest coordinate magnitude [rad or m] taken for a pose: a value
+#: beyond it (a million radians, a thousand kilometres) is an export fault,
+#: and computing with it only overflows into results that name no input.
+IMPLAUSIBLE_COORDINATE = 1e6
 
 
 def _listed(names: list[str]) -> str:
@@ -44,7 +50,8 @@ def check_motion(model: Model, table: Table) -> None:
     a warning naming them, and so are the model's coordinates the file lacks
     (they keep their default values); both at once look like a renamed
     column and are refused, as are a file naming none of the model's
-    coordinates and non-finite values (DataFileError)."""
+    coordinates, non-finite values and coordinate values beyond
+    :data:`IMPLAUSIBLE_COORDINATE` (DataFileError)."""
     names = set(model.coordinate_names)
     unknown = [lab for lab in table.labels if lab not in names]
     where = table.source or "motion"
@@ -80,6 +87,21 @@ def check_motion(model: Model, table: Table) -> None:
         raise DataFileError(
             where, f"non-finite value in column {table.labels[c]!r} at time {table.times[r]} s"
         )
+    for k, label in enumerate(table.labels):
+        if label not in names:
+            continue
+        degrees = table.in_degrees and model.coordinate(label).motion_type == "rotational"
+        limit = IMPLAUSIBLE_COORDINATE * (180.0 / np.pi if degrees else 1.0)
+        rows = np.flatnonzero(np.abs(table.data[:, k]) > limit)
+        if rows.size:
+            r = rows[0]
+            raise DataFileError(
+                where,
+                f"data row {r + 1} (time {table.times[r]} s), column {label!r}: "
+                f"{table.data[r, k]:g} {'deg' if degrees else 'rad or m'} is not a pose "
+                f"(coordinates beyond {IMPLAUSIBLE_COORDINATE:g} rad or m are an export "
+                "fault); fix or cut that row",
+            )
 
 
 def coordinate_values(model: Model, table: Table, *, respect_locks: bool = True) -> np.ndarray:
@@ -134,8 +156,17 @@ class Motion:
         return Skeleton.from_model(self.model)
 
     def window(self, t0: float | None, t1: float | None) -> np.ndarray:
-        """Indices of the frames within [t0, t1] [s]; checks the range."""
+        """Indices of the frames within [t0, t1] [s]; a NaN time, an end
+        before the start, a range outside the motion or one holding no frame
+        is refused (DataFileError)."""
         times = self.table.times
+        covers = f"{times[0]} s to {times[-1]} s"
+        for option, t in (("--t0", t0), ("--t1", t1)):
+            if t is not None and math.isnan(t):
+                raise DataFileError(
+                    self.table.source,
+                    f"{option} is NaN; give a time [s] within the motion, {covers}",
+                )
         lo = times[0] if t0 is None else t0
         hi = times[-1] if t1 is None else t1
         tol = 1e-6
@@ -144,10 +175,17 @@ class Motion:
         if lo < times[0] - tol or hi > times[-1] + tol:
             raise DataFileError(
                 self.table.source,
-                f"time range {lo} s to {hi} s lies outside the motion, which covers "
-                f"{times[0]} s to {times[-1]} s",
+                f"time range {lo} s to {hi} s lies outside the motion, which covers {covers}",
             )
-        return np.flatnonzero((times >= lo - tol) & (times <= hi + tol))
+        idx = np.flatnonzero((times >= lo - tol) & (times <= hi + tol))
+        if idx.size == 0:
+            before, after = times[times < lo][-1], times[times > hi][0]
+            raise DataFileError(
+                self.table.source,
+                f"--t0 {lo} s to --t1 {hi} s holds no frame of the motion (the nearest are "
+                f"{before} s and {after} s; the motion covers {covers}); widen the time range",
+            )
+        return idx
 
     def rotational_labels(self) -> set[str]:
         return {c.name for c in self.model.coordinates if c.motion_type == "rotational"}

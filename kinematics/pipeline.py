@@ -8,10 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.model import Model
 
 from .external_loads import read_external_loads
-from .filtering import prepare_coordinates
+from .filtering import cutoff_frequency, frames_needed, prepare_coordinates
 from .inverse_dynamics import applied_loads, inverse_dynamics
 from .motion import Motion, load_motion
 from .muscle_paths import PathGeometry, body_kinematics, path_geometry
@@ -32,12 +33,27 @@ __all__ = [
 def coordinate_splines(motion: Motion, cutoff_hz: float | None):
     """Splines of the model coordinates (all of them, model order) after
     OpenSim's ID preparation (pad, low-pass at `cutoff_hz`, natural quintic
-    spline); locked coordinates held at their defaults."""
+    spline); locked coordinates held at their defaults. A motion with too
+    few frames for that spline is refused (DataFileError)."""
     model, table = motion.model, motion.table
+    cutoff = cutoff_frequency(cutoff_hz)
+    need = frames_needed(cutoff)
+    if table.n_rows < need:
+        how = (
+            "the quintic spline OpenSim fits through the coordinates"
+            if cutoff is None
+            else f"with the {cutoff:g} Hz low-pass filter, which pads them for the quintic "
+            f"spline OpenSim fits; {frames_needed(None)} without the filter"
+        )
+        raise DataFileError(
+            table.source or "motion",
+            f"{table.n_rows} frame{'s' if table.n_rows > 1 else ''} in the motion; velocities "
+            f"need at least {need} ({how})",
+        )
     splines = prepare_coordinates(
         table.times,
         table.data,
-        cutoff_hz,
+        cutoff,
         labels=table.labels,
         rotational_labels=motion.rotational_labels(),
         in_degrees=table.in_degrees,

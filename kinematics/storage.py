@@ -50,7 +50,15 @@ import numpy as np
 from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.files import write_atomic
 
-__all__ = ["Table", "read_table", "write_sto", "write_sto_files", "sto_text", "format_sto"]
+__all__ = [
+    "Table",
+    "read_table",
+    "write_sto",
+    "write_sto_files",
+    "sto_file_texts",
+    "sto_text",
+    "format_sto",
+]
 
 _ENDHEADER = "endheader"
 # Header keys of the older SIMM-style motion files, written "key value".
@@ -430,13 +438,15 @@ def sto_text(
     description: str = "",
 ) -> str:
     """The text of a storage file (as :func:`format_sto`), refusing data
-    :func:`read_table` would refuse: NaN, times that do not strictly
-    increase (DataFileError naming `path`, the file it is for)."""
+    :func:`read_table` would refuse: NaN or infinite cells, times that do
+    not strictly increase (DataFileError naming `path`, the file it is for)."""
     times, _, data, _, _ = _parts(table_or_parts)
-    if np.isnan(data).any() or np.isnan(times).any():
-        r, c = np.argwhere(np.isnan(np.column_stack([times, data])))[0]
+    cells = np.column_stack([times, data])
+    if not np.isfinite(cells).all():
+        r, c = np.argwhere(~np.isfinite(cells))[0]
+        what = "NaN" if np.isnan(cells[r, c]) else f"{cells[r, c]}"
         raise DataFileError(
-            str(path), f"refusing to write NaN (row {r}, column {c}); results must be finite"
+            str(path), f"refusing to write {what} (row {r}, column {c}); results must be finite"
         )
     if times.size > 1 and not np.all(np.diff(times) > 0):
         raise DataFileError(str(path), "refusing to write: times do not strictly increase")
@@ -480,7 +490,8 @@ def write_sto(
 
     Raises:
         DataFileError: The folder does not exist or cannot be written, or
-            the data hold NaN (a file that :func:`read_table` would refuse).
+            the data hold NaN or infinite values (a file that
+            :func:`read_table` would refuse).
     """
     p = Path(path)
     text = sto_text(
@@ -502,6 +513,20 @@ def write_sto(
     return p
 
 
+def sto_file_texts(
+    folder: str | os.PathLike[str],
+    tables: Mapping[str, Table | tuple[Table, Mapping[str, Any]]],
+) -> dict[str, str]:
+    """The texts (file name -> text) of the storage files `tables` names
+    (as for :func:`write_sto_files`), every one checked by :func:`sto_text`
+    (DataFileError naming the file in `folder` it is for)."""
+    texts = {}
+    for name, item in tables.items():
+        table, options = item if isinstance(item, tuple) else (item, {})
+        texts[name] = sto_text(Path(folder) / name, table, **options)
+    return texts
+
+
 def write_sto_files(
     folder: str | os.PathLike[str],
     tables: Mapping[str, Table | tuple[Table, Mapping[str, Any]]],
@@ -517,12 +542,9 @@ def write_sto_files(
             written then), or the folder cannot be created or written.
     """
     out = Path(folder)
-    texts = {}
-    for name, item in tables.items():
-        table, options = item if isinstance(item, tuple) else (item, {})
-        texts[out / name] = sto_text(out / name, table, **options)
+    texts = sto_file_texts(out, tables)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        return [write_atomic(path, text) for path, text in texts.items()]
+        return [write_atomic(out / name, text) for name, text in texts.items()]
     except OSError as e:
         raise DataFileError(str(out), f"cannot write the results ({e.strerror or e})") from e
