@@ -26,6 +26,7 @@ __all__ = [
     "add_flags",
     "output_folder",
     "output_file",
+    "input_folder",
     "report_written",
 ]
 
@@ -81,6 +82,17 @@ def output_file(path: str | Path, suffix: str) -> Path:
     if out.suffix.lower() != suffix:
         raise DataFileError(str(out), f"should end in {suffix}")
     return out
+
+
+def input_folder(option: str, path: str | Path, what: str) -> Path:
+    """The folder `path` given to `option` (e.g. ``--geometry``), checked
+    before any work: a missing one or a file is refused (DataFileError
+    naming the option), not searched in vain."""
+    p = Path(path)
+    if not p.is_dir():
+        problem = "is a file, not a folder" if p.exists() else "no such folder"
+        raise DataFileError(f"{option} {p}", f"{problem} (give {what})")
+    return p
 
 
 def report_written(paths, started: float) -> None:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .commandline import add_flags, output_folder
+from .commandline import add_flags, input_folder, output_folder
 
 __all__ = ["register"]
 
@@ -14,10 +13,13 @@ def _convert(a: argparse.Namespace) -> int:
     from .convert import convert
 
     out = output_folder(a.out)
+    geometry = tuple(
+        input_folder("--geometry", p, "a folder to search for mesh files") for p in a.geometry
+    )
     c = convert(
         a.model,
         out,
-        geometry_dirs=tuple(Path(p) for p in a.geometry),
+        geometry_dirs=geometry,
         ignore_unsupported=a.ignore_unsupported,
     )
     print(f"wrote {c.urdf}")

@@ -41,6 +41,7 @@ import json
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from .convert import FORMAT_VERSION, WRAP_DIMENSIONS
 from .exceptions import ModelFileError
+from .files import not_a_file
 from .functions import Constant, Function, function_from_dict
 from .model import (
     ConditionalPathPoint,
@@ -66,7 +68,7 @@ from .model import (
     WrapObject,
     frozen_array,
 )
-from .osim import WRAP_TYPES
+from .osim import WRAP_TYPES, muscle_parameter_problem
 from .urdf_reader import read_urdf
 
 __all__ = ["read_conversion", "ORIGIN_TOLERANCE"]
@@ -104,10 +106,10 @@ def read_conversion(urdf_path: str | Path, muscles_path: str | Path) -> Model:
         ModelFileError: See the module documentation.
     """
     muscles_path = Path(muscles_path)
+    if problem := not_a_file(muscles_path, "a muscle file <name>.muscles.json"):
+        raise ModelFileError(str(muscles_path), "", problem)
     try:
         text = muscles_path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelFileError(str(muscles_path), "", "file not found") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ModelFileError(str(muscles_path), "", f"cannot read it ({e})") from None
     try:
@@ -425,6 +427,11 @@ class _Reader:
             )
         if len(path) < 2:
             raise self.err(element, f"its path has {len(path)} points, needs at least 2")
+        # The .osim reader's checks (a hand-edited muscle file could break them).
+        for f in fields(m):
+            value = getattr(m, f.name)
+            if isinstance(value, float) and (problem := muscle_parameter_problem(f.name, value)):
+                raise self.err(element, problem)
         return m
 
     def path_wrap(self, element: str, d, n_points: int, wrap_objects: set[str]) -> PathWrap:
@@ -498,4 +505,6 @@ class _Reader:
             self.known(element, "coordinate", c, self.coordinates)
         if len(k.independent) != 1:
             raise self.err(element, f"{len(k.independent)} independent coordinates; expected 1")
+        if not (np.isfinite(k.scale_factor) and k.scale_factor != 0):
+            raise self.err(element, f"scale_factor {k.scale_factor}; expected a nonzero number")
         return k

@@ -49,7 +49,7 @@ import numpy as np
 
 from .chain import urdf_joints
 from .exceptions import ModelFileError
-from .files import write_atomic
+from .files import not_a_file, write_atomic
 from .meshes import read_vtp, write_stl
 from .model import ConditionalPathPoint, Model, MovingPathPoint, Quadrant, WrapObject
 from .osim import read_osim
@@ -323,8 +323,8 @@ def cached_conversion(osim_path: str | Path, *, ignore_unsupported: bool = False
     """Convert on demand into the cache (:func:`mrsolve.models.paths.cache_dir`),
     keyed by the file's absolute path and content; reuse an earlier conversion."""
     p = Path(osim_path).resolve()
-    if not p.is_file():
-        raise ModelFileError(str(p), "", "file not found")
+    if problem := not_a_file(p, "an OpenSim model .osim"):
+        raise ModelFileError(str(p), "", problem)
     key = hashlib.sha1(str(p).encode() + p.read_bytes() + bytes([FORMAT_VERSION])).hexdigest()
     out = cache_dir() / "models" / f"{p.stem}-{key[:12]}"
     model = read_osim(p, ignore_unsupported=ignore_unsupported)

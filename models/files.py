@@ -20,7 +20,14 @@ from pathlib import Path
 
 from .exceptions import DataFileError
 
-__all__ = ["write_atomic", "replace_folder", "ensure_folder", "read_xml_part", "exclusive"]
+__all__ = [
+    "write_atomic",
+    "replace_folder",
+    "ensure_folder",
+    "read_xml_part",
+    "exclusive",
+    "not_a_file",
+]
 
 
 def _umask() -> int:
@@ -140,6 +147,18 @@ def replace_folder(
     return [out / name for name in files]
 
 
+def not_a_file(path: str | os.PathLike[str], what: str) -> str | None:
+    """Why `path` cannot be read as `what` (e.g. "an OpenSim .mot or .sto
+    file"): not found, or a folder; None when it is a file. Each reader
+    raises it with its own error class and the file's name."""
+    p = Path(path)
+    if p.is_file():
+        return None
+    if p.is_dir():
+        return f"is a folder, not a file (expected {what})"
+    return f"file not found (expected {what})"
+
+
 def read_xml_part(path: str | os.PathLike[str], tag: str, what: str):
     """The `tag` element of an XML file (its root or a child of the root:
     OpenSim setups come with and without an ``<OpenSimDocument>``), for a
@@ -149,8 +168,8 @@ def read_xml_part(path: str | os.PathLike[str], tag: str, what: str):
     import xml.etree.ElementTree as ET
 
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), f"file not found (expected {what})")
+    if problem := not_a_file(p, what):
+        raise DataFileError(str(p), problem)
     try:
         root = ET.parse(p).getroot()
     except ET.ParseError as e:

@@ -13,6 +13,7 @@ names each one.
 
 from __future__ import annotations
 
+import math
 import posixpath
 import warnings
 import xml.etree.ElementTree as ET
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import ModelFileError, UnsupportedElementError
+from .files import not_a_file
 from .function_xml import find_function, parse_function
 from .functions import Constant, Function, LinearFunction
 from .model import (
@@ -50,6 +52,7 @@ from .model import (
 __all__ = [
     "read_osim",
     "read_osim_document",
+    "muscle_parameter_problem",
     "document_frames",
     "parse_xml",
     "resolve_socket",
@@ -156,6 +159,39 @@ _MUSCLE_PARAMETERS = (
 )
 # OpenSim's defaults where a file leaves the property out.
 _MUSCLE_DEFAULTS = {"pennation_angle_at_optimal": 0.0, "max_contraction_velocity": 10.0}
+# What a muscle's numbers must satisfy (those of MuscleParameters, so that a
+# model read is a model solved): (test, the requirement in words).
+_MUSCLE_RANGES = {
+    "max_isometric_force": (lambda v: v > 0, "a finite number > 0 [N]"),
+    "optimal_fiber_length": (lambda v: v > 0, "a finite number > 0 [m]"),
+    "tendon_slack_length": (lambda v: v > 0, "a finite number > 0 [m]"),
+    "pennation_angle_at_optimal": (lambda v: 0 <= v < math.pi / 2, "in [0, pi/2) [rad]"),
+    "max_contraction_velocity": (
+        lambda v: v > 0,
+        "a finite number > 0 [optimal fiber lengths / s]",
+    ),
+    "activation_time_constant": (lambda v: v > 0, "a finite number > 0 [s]"),
+    "deactivation_time_constant": (lambda v: v > 0, "a finite number > 0 [s]"),
+}
+_COORDINATES_V4 = "./JointSet/objects/*/coordinates/Coordinate"
+_COORDINATES_V3 = "./BodySet/objects/Body/Joint/*/CoordinateSet/objects/Coordinate"
+# OpenSim's bool properties (SimTK::String::tryConvertToBool: true or false
+# in any case, or an integer streamed as a bool, i.e. 1 or 0).
+_BOOLEANS = {"true": True, "false": False, "1": True, "0": False}
+
+
+def muscle_parameter_problem(parameter: str, value: float) -> str | None:
+    """What is wrong with `value` of the muscle property `parameter`
+    (``optimal_fiber_length``, ...) as mrsolve's muscle model needs it, or
+    None when it is right (as is any property mrsolve does not use). The
+    conditions :class:`mrsolve.muscles.parameters.MuscleParameters` sets,
+    checked when the file is read."""
+    if parameter not in _MUSCLE_RANGES:
+        return None
+    ok, requirement = _MUSCLE_RANGES[parameter]
+    if not math.isfinite(value) or not ok(value):
+        return f"<{parameter}> is {value}; expected {requirement}"
+    return None
 
 
 def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
@@ -168,13 +204,18 @@ def read_osim(path: str | Path, *, ignore_unsupported: bool = False) -> Model:
 
     Raises:
         ModelFileError: The file is missing, is not well-formed XML, uses an
-            unknown joint, function, wrap object or muscle path element, or
-            names a body, coordinate or wrap object it lacks.
+            unknown joint, function, wrap object or muscle path element,
+            names a body, coordinate or wrap object it lacks, gives two
+            bodies, joints, coordinates or muscles one name, or holds a value
+            mrsolve cannot use (a number that is not finite, a muscle
+            parameter :func:`muscle_parameter_problem` refuses, a coupler's
+            zero scale_factor, a flag other than true, false, 1 or 0).
         UnsupportedElementError: An element of :data:`UNSUPPORTED` is present
             and ``ignore_unsupported`` is false.
     """
     path = Path(path)
-    return read_osim_document(parse_xml(path), path, ignore_unsupported=ignore_unsupported)
+    root = parse_xml(path, what="an OpenSim model .osim")
+    return read_osim_document(root, path, ignore_unsupported=ignore_unsupported)
 
 
 def read_osim_document(
@@ -267,9 +308,34 @@ class _Reader:
         if child is None or not (child.text or "").strip():
             return default
         try:
-            return float(child.text)
+            value = float(child.text)
         except ValueError:
             raise self.err(elem, f"<{tag}> is not a number: {child.text.strip()!r}") from None
+        if not math.isfinite(value):
+            raise self.err(elem, f"<{tag}> is {child.text.strip()!r}; expected a finite number")
+        return value
+
+    def flag(self, elem: ET.Element, tag: str, default: bool) -> bool:
+        """A bool property as OpenSim reads it (an empty or absent one is
+        `default`); anything else is refused rather than read as false."""
+        text = _text(elem, tag)
+        if not text:
+            return default
+        value = _BOOLEANS.get(text.lower())
+        if value is None:
+            raise self.err(elem, f"<{tag}> is {text!r}; expected true or false")
+        return value
+
+    def refuse_duplicates(self, names, what: str, where: str) -> None:
+        """Names are how components are found (sockets, results' columns):
+        a second one of a name is refused, not shadowed."""
+        seen = set()
+        for name in names:
+            if name in seen:
+                raise self.err(
+                    None, f"{what} name {name!r} appears twice in {where}; names must be unique"
+                )
+            seen.add(name)
 
     def unsupported(self, elem: ET.Element, owner: str, why: str) -> None:
         what = f"{_describe(elem)} in {owner}"
@@ -286,6 +352,15 @@ class _Reader:
     # ---- the model -------------------------------------------------------------
     def read(self) -> Model:
         gravity = self.floats(self.m, "gravity", 3, default=(0.0, -9.80665, 0.0))
+        # Before the joints are read: a joint's axes name its coordinates.
+        self.refuse_duplicates(
+            (
+                c.get("name", "")
+                for c in self.m.iterfind(_COORDINATES_V4 if self.v4 else _COORDINATES_V3)
+            ),
+            "coordinate",
+            "the joints' coordinates",
+        )
         if self.v4:
             bodies, joints = self.read_bodies_v4()
         else:
@@ -347,6 +422,13 @@ class _Reader:
             frozen_array(np.zeros((3, 3))),
             self.meshes_v4(ground, "ground") if ground is not None else (),
         )
+        self.refuse_duplicates(
+            ["ground", *(b.get("name", "") for b in _objects(self.m, "BodySet"))],
+            "body",
+            "<BodySet>",
+        )
+        joint_elems = list(_objects(self.m, "JointSet"))
+        self.refuse_duplicates((j.get("name", "") for j in joint_elems), "joint", "<JointSet>")
         for b in _objects(self.m, "BodySet"):
             name = b.get("name", "")
             if b.tag != "Body":
@@ -354,7 +436,6 @@ class _Reader:
             self.frames[f"/bodyset/{name}"] = (name, Transform())
             bodies[name] = self.body(b, name, self.inertia_v4(b))
         # Offset frames owned by joints or by the model's components.
-        joint_elems = list(_objects(self.m, "JointSet"))
         pending = []
         for j in joint_elems:
             frames = j.find("frames")
@@ -471,6 +552,9 @@ class _Reader:
         self.wrap_owners = [
             (f"/bodyset/{b.get('name', '')}", b) for b in _objects(self.m, "BodySet")
         ]
+        self.refuse_duplicates(
+            (b.get("name", "") for b in _objects(self.m, "BodySet")), "body", "<BodySet>"
+        )
         for b in _objects(self.m, "BodySet"):
             name = b.get("name", "")
             xx, yy, zz, xy, xz, yz = (
@@ -485,7 +569,7 @@ class _Reader:
                 if name != "ground":
                     raise self.err(b, "body has no joint")
                 continue
-            if (_text(jelem, "reverse") or "false").lower() == "true":
+            if self.flag(jelem, "reverse", False):
                 raise self.err(jelem, "reversed joints are not supported; set <reverse>false")
             parent = _text(jelem, "parent_body")
             x_parent = Transform.from_xyz(
@@ -504,6 +588,7 @@ class _Reader:
             )
         if "ground" not in bodies:
             raise self.err(self.m, "no body named ground")
+        self.refuse_duplicates((j.name for j in joints), "joint", "the bodies' <Joint>s")
         return bodies, joints
 
     def meshes_v3(self, b: ET.Element) -> tuple[MeshGeometry, ...]:
@@ -560,8 +645,8 @@ class _Reader:
                     motion,
                     self.number(c, "default_value", 0.0),
                     (float(rng[0]), float(rng[1])),
-                    (_text(c, "locked") or "false").lower() == "true",
-                    (_text(c, "clamped") or "false").lower() == "true",
+                    self.flag(c, "locked", False),
+                    self.flag(c, "clamped", False),
                 )
             )
         self.joint_coordinates[name] = tuple(coords)
@@ -602,6 +687,7 @@ class _Reader:
         self, coords: set[str], bodies: set[str], wrap_objects: set[str]
     ) -> tuple[Muscle, ...]:
         muscles = []
+        seen = set()
         for f in _objects(self.m, "ForceSet"):
             name = f.get("name", "")
             if f.tag in _PASSIVE_FORCES:
@@ -609,15 +695,21 @@ class _Reader:
                 continue
             if f.tag not in MUSCLE_TYPES and not f.tag.endswith("Muscle"):
                 continue  # actuators (reserves, point actuators) add nothing at zero control
+            if name in seen:
+                raise self.err(
+                    None, f"muscle name {name!r} appears twice in <ForceSet>; names must be unique"
+                )
+            seen.add(name)
             params = {}
             for p in _MUSCLE_PARAMETERS:
                 v = self.number(f, p, _MUSCLE_DEFAULTS.get(p))
                 if v is None:
                     raise self.err(f, f"missing <{p}>")
                 params[p] = v
-            for p in ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length"):
-                if not params[p] > 0:
-                    raise self.err(f, f"<{p}> must be positive, is {params[p]}")
+            # Read for their check only: a malformed flag is refused (what a
+            # disabled muscle means for the problem is not decided here).
+            self.flag(f, "appliesForce", True)
+            self.flag(f, "isDisabled", False)
             props = {}
             for child in f:
                 if len(child) == 0 and child.tag not in _MUSCLE_PARAMETERS:
@@ -625,6 +717,9 @@ class _Reader:
                         props[child.tag] = float(child.text)
                     except (TypeError, ValueError):
                         pass
+            for p, v in (*params.items(), *props.items()):
+                if problem := muscle_parameter_problem(p, v):
+                    raise self.err(f, problem)
             path = self.path_points(f, name, coords, bodies)
             muscles.append(
                 Muscle(
@@ -636,9 +731,7 @@ class _Reader:
                     path=path,
                     properties=props,
                     wraps=self.path_wraps(f, name, len(path), wrap_objects),
-                    ignore_tendon_compliance=(
-                        _text(f, "ignore_tendon_compliance").lower() == "true"
-                    ),
+                    ignore_tendon_compliance=self.flag(f, "ignore_tendon_compliance", False),
                 )
             )
         return tuple(muscles)
@@ -797,7 +890,7 @@ class _Reader:
             body=body,
             frame=frame,
             quadrant=quadrant,
-            active=(_text(w, "active") or "true").lower() == "true",
+            active=self.flag(w, "active", True),
         )
         if cls is WrapEllipsoid:
             dims = self.floats(w, "dimensions", 3, (0.05, 0.05, 0.05))
@@ -830,9 +923,7 @@ class _Reader:
     def read_constraints(self, coords: set[str]) -> tuple[CoordinateCoupler, ...]:
         couplers: list[CoordinateCoupler] = []
         for c in _objects(self.m, "ConstraintSet"):
-            enforced = (_text(c, "isEnforced") or "true").lower() == "true"
-            disabled = (_text(c, "isDisabled") or "false").lower() == "true"
-            if not enforced or disabled:
+            if not self.flag(c, "isEnforced", True) or self.flag(c, "isDisabled", False):
                 continue
             if c.tag != "CoordinateCouplerConstraint":
                 self.unsupported(c, "ConstraintSet", "kinematic constraints are not modeled")
@@ -875,13 +966,15 @@ class _Reader:
             raise self.err(c, "missing <coupled_coordinates_function>")
         owner = f"CoordinateCouplerConstraint {c.get('name', '')}"
         function = self.function(holder, owner)
-        return CoordinateCoupler(
-            c.get("name", ""),
-            independent,
-            dependent,
-            function,
-            self.number(c, "scale_factor", 1.0),
-        )
+        scale = self.number(c, "scale_factor", 1.0)
+        if scale == 0:
+            raise self.err(
+                c,
+                f"<scale_factor> is 0, which would hold {dependent!r} at 0 whatever "
+                f"{independent[0]!r} (no moment arms through the coupler); expected a nonzero "
+                "number",
+            )
+        return CoordinateCoupler(c.get("name", ""), independent, dependent, function, scale)
 
 
 def _motion_type(axes: tuple[TransformAxis, ...], coordinate: str) -> str:
@@ -903,12 +996,12 @@ def _motion_type(axes: tuple[TransformAxis, ...], coordinate: str) -> str:
     return motion or "coupled"
 
 
-def parse_xml(path: Path, *, comments: bool = False) -> ET.Element:
+def parse_xml(path: Path, *, comments: bool = False, what: str = "an XML model file") -> ET.Element:
     """The root element of an XML model file (with its comments, if asked: to
-    write the document back); a missing, unreadable or malformed file raises
-    :class:`ModelFileError` naming it."""
-    if not path.is_file():
-        raise ModelFileError(str(path), "", "file not found")
+    write the document back); a missing, unreadable or malformed file (or a
+    folder) raises :class:`ModelFileError` naming it and `what` it should be."""
+    if problem := not_a_file(path, what):
+        raise ModelFileError(str(path), "", problem)
     try:
         parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=comments))
         return ET.parse(path, parser=parser).getroot()

@@ -97,7 +97,7 @@ def read_urdf(path: str | Path) -> Model:
             module docstring), naming the element.
     """
     path = Path(path)
-    root = parse_xml(path)
+    root = parse_xml(path, what="a URDF .urdf file")
     if root.tag != "robot":
         raise ModelFileError(str(path), f"<{root.tag}>", "not a URDF: expected <robot>")
     return _Reader(path, root).read()
