@@ -116,6 +116,17 @@ _PASSIVE_FORCES = (
     "Ligament",
     "Blankevoort1991Ligament",
     "PrescribedForce",
+    "ClutchedPathSpring",
+)
+# Actuators: no force at zero control (the reserves, point actuators), skipped.
+_ACTUATORS = (
+    "CoordinateActuator",
+    "ActivationCoordinateActuator",
+    "PointActuator",
+    "TorqueActuator",
+    "BodyActuator",
+    "PointToPointActuator",
+    "PathActuator",
 )
 # OpenSim's kinematic constraints other than CoordinateCouplerConstraint.
 _CONSTRAINTS = (
@@ -693,8 +704,22 @@ class _Reader:
             if f.tag in _PASSIVE_FORCES:
                 self.unsupported(f, "ForceSet", "passive force elements change inverse dynamics")
                 continue
-            if f.tag not in MUSCLE_TYPES and not f.tag.endswith("Muscle"):
-                continue  # actuators (reserves, point actuators) add nothing at zero control
+            if f.tag in _ACTUATORS:
+                continue
+            if f.tag not in MUSCLE_TYPES:
+                if f.tag.endswith("Muscle"):
+                    raise self.err(
+                        f,
+                        f"muscle type {f.tag} is not one mrsolve reads; it reads "
+                        f"{', '.join(MUSCLE_TYPES)}",
+                    )
+                self.unsupported(
+                    f,
+                    "ForceSet",
+                    f"{f.tag} is no force element mrsolve knows (it reads muscles, skips "
+                    "actuators at zero control and refuses passive forces)",
+                )
+                continue
             if name in seen:
                 raise self.err(
                     None, f"muscle name {name!r} appears twice in <ForceSet>; names must be unique"

@@ -308,3 +308,25 @@ def test_cli_convert_still_converts_with_a_geometry_folder(capsys, tmp_path: Pat
     out = tmp_path / "out"
     assert main(["convert", str(GAIT), "--out", str(out), "--geometry", str(geometry)]) == 0
     assert "mesh files not found" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("tag", "message"),
+    [
+        ("FooMuscle", "muscle type FooMuscle is not one mrsolve reads; it reads Millard2012"),
+        ("Millard2012EquilibriumMuscl", "Millard2012EquilibriumMuscl is no force element"),
+        ("ClutchedPathSpring", "passive force elements change inverse dynamics"),
+    ],
+)
+def test_force_elements_it_does_not_know(tmp_path, tag, message):
+    # A muscle of another type (or a misspelt one) was solved as a Hill muscle
+    # or silently left out; a spring of the exoskeleton kind silently ignored.
+    element = re.compile(
+        r'<Millard2012EquilibriumMuscle name="soleus_r">(.*?)</Millard2012EquilibriumMuscle>',
+        re.DOTALL,
+    )
+    text, n = element.subn(rf'<{tag} name="soleus_r">\1</{tag}>', GAIT.read_text())
+    assert n == 1
+    path = tmp_path / GAIT.name
+    path.write_text(text)
+    _refused(path, "soleus_r", message)
