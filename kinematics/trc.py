@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.files import not_a_file
 
 __all__ = ["MarkerTrajectories", "read_trc"]
 
@@ -105,8 +106,8 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
             than the markers allow; time not strictly increasing; no data.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected a .trc marker file)")
+    if problem := not_a_file(p, "a .trc marker file"):
+        raise DataFileError(str(p), problem)
     try:
         lines = p.read_text(encoding="utf-8-sig", errors="replace").splitlines()
     except OSError as exc:

@@ -159,6 +159,8 @@ def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
 def test_missing_file_and_marker(tmp_path: Path) -> None:
     with pytest.raises(DataFileError, match="file not found"):
         read_trc(tmp_path / "none.trc")
+    with pytest.raises(DataFileError, match="is a folder, not a file"):
+        read_trc(tmp_path)
     m = read_trc(_write(tmp_path, "1\t0.00\t1\t2\t3\t4\t5\t6\n"))
     with pytest.raises(DataFileError, match="no marker 'C'; the markers are: A, B"):
         m.marker("C")
