@@ -4,7 +4,8 @@ Each layer registers its own commands (``<layer>/commands.py``); this module,
 at the top of the layers because it imports them all, puts them together,
 lets viz add ``--view`` to the solve commands, and turns every
 :class:`~mrsolve.models.exceptions.MrsolveError` into one line and exit code
-2 (``--debug`` shows the traceback instead).
+2 (``--debug`` shows the traceback instead). Usage errors are one line too,
+``mrsolve <command>: error: ...``, exit code 2 (``--help`` shows the usage).
 """
 
 from __future__ import annotations
@@ -26,8 +27,19 @@ __all__ = ["main", "build_parser"]
 LAYERS = (models_commands, kinematics_commands, ocp_commands, viz_commands)
 
 
+class _Parser(argparse.ArgumentParser):
+    """A parser whose usage errors are one line, ``<prog>: error: ...``, and
+    exit code 2: the usage block argparse prints before them hides the
+    message (``--help`` still shows it). The command parsers are of this
+    class too (``add_subparsers`` makes them of the parser's class)."""
+
+    def error(self, message: str):
+        one_line = " ".join(line.strip() for line in message.splitlines())
+        self.exit(2, f"{self.prog}: error: {one_line}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="mrsolve",
         description="Muscle redundancy solver for OpenSim models, without OpenSim.",
     )
@@ -42,7 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    a = parser.parse_args(argv)
+    a, extra = parser.parse_known_args(argv)
+    # argparse reports arguments that no parser took from the top level;
+    # they follow the command's name, so its parser reports them.
+    command = _command_parser(parser, a.command)
+    if extra:
+        command.error(f"unrecognized arguments: {' '.join(extra)}")
     # Warnings go to stderr as one "warning: ..." line each, also when main()
     # runs inside a program (or test runner) that records warnings; the
     # caller's warning settings are restored afterwards.
@@ -57,10 +74,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"mrsolve {a.command}: error: {e}", file=sys.stderr)
             return 2
         except UsageError as e:
-            parser.error(str(e))
+            command.error(str(e))
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             return 130
+
+
+def _command_parser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    """The parser of the command `name`."""
+    (sub,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[name]
 
 
 class _Version(argparse.Action):

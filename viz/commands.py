@@ -12,7 +12,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from mrsolve.models.commandline import add_flags, output_file, output_folder, report_written
+from mrsolve.models.commandline import (
+    UsageError,
+    add_flags,
+    output_file,
+    output_folder,
+    report_written,
+)
+from mrsolve.models.exceptions import DataFileError
 
 __all__ = ["register", "add_view_option"]
 
@@ -56,7 +63,7 @@ def _say_if_failed(result) -> None:
 
 def _view(a: argparse.Namespace) -> int:
     options = {"frames": a.frames, "thickness": not a.no_thickness}
-    if not a.html:
+    if a.html is None:
         return show_folder(Path(a.folder), not a.no_wait, a.open, **options)
     from mrsolve.ocp.output import read_result
 
@@ -65,11 +72,14 @@ def _view(a: argparse.Namespace) -> int:
     from .scene_inputs import scene_inputs
 
     started = time.perf_counter()
-    page = output_file(a.html, ".html")
+    page = output_file(_given("--html", a.html, "a file name ending in .html"), ".html")
     result = read_result(a.folder)
     _say_if_failed(result)
     scene = build_scene(scene_inputs(result, a.frames), thickness=not a.no_thickness)
-    path = write_html(scene, page)
+    try:
+        path = write_html(scene, page)
+    except OSError as e:
+        raise DataFileError(str(page), f"cannot write the page ({e.strerror or e})") from e
     st = scene.stats
     print(
         f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB: {st['frames']} frames, "
@@ -81,12 +91,14 @@ def _view(a: argparse.Namespace) -> int:
 def _plot(a: argparse.Namespace) -> int:
     from mrsolve.ocp.output import read_result, static_result
 
-    from .plots import plot_results, require_matplotlib
+    from .plots import check_formats, plot_results, require_matplotlib
 
     started = time.perf_counter()
     require_matplotlib()
+    formats = check_formats(a.format.split(","), "--format")
     folders = [*a.folders, *a.compare]
-    out = output_folder(a.out, Path(folders[0]) / "plots")
+    given = None if a.out is None else _given("--out", a.out, "a folder for the figures")
+    out = output_folder(given, Path(folders[0]) / "plots")
     results = [read_result(f) for f in folders]
     for r in results:
         _say_if_failed(r)
@@ -97,9 +109,16 @@ def _plot(a: argparse.Namespace) -> int:
         dynamic = [r for r in results if not r.is_static]
         if dynamic:
             static = static_result(dynamic[0])
-    formats = tuple(f.strip() for f in a.format.split(",") if f.strip())
     report_written(plot_results(results, out, static=static, formats=formats), started)
     return 0
+
+
+def _given(option: str, path: str, expected: str) -> str:
+    """`path` as given to `option`, refused when empty (it would name the
+    current folder)."""
+    if not path.strip():
+        raise UsageError(f"{option}: empty path; give {expected}")
+    return path
 
 
 def add_view_option(p: argparse.ArgumentParser) -> None:

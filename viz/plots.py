@@ -15,17 +15,18 @@ matplotlib is the optional extra ``plot`` (``pip install 'mrsolve[plot]'``).
 
 from __future__ import annotations
 
+import io
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 
 import numpy as np
 from mrsolve.kinematics.storage import Table
-from mrsolve.models.exceptions import MrsolveError
+from mrsolve.models.exceptions import DataFileError, MrsolveError
 from mrsolve.models.files import ensure_folder, write_atomic
 
-__all__ = ["Curve", "plot_results", "FIGURES", "require_matplotlib"]
+__all__ = ["Curve", "plot_results", "FIGURES", "require_matplotlib", "check_formats"]
 
 #: Figure names, in the order they are made.
 FIGURES = ("excitations", "activations", "tendon_forces", "reserves")
@@ -46,6 +47,24 @@ def require_matplotlib():
             "(or pip install matplotlib)"
         ) from None
     return Figure, FigureCanvasAgg
+
+
+def check_formats(formats: Iterable[str], option: str = "formats") -> tuple[str, ...]:
+    """The file types `formats` (e.g. ``("png", "PDF")``), lowercased, each
+    once, checked against those matplotlib's canvas writes: MrsolveError,
+    naming `option`, for an unknown one or none at all."""
+    require_matplotlib()
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    supported = sorted(FigureCanvasBase.get_supported_filetypes())
+    wanted = tuple(dict.fromkeys(f.strip().lower() for f in formats if f.strip()))
+    unknown = [f for f in wanted if f not in supported]
+    if unknown or not wanted:
+        what = f"unknown file type {', '.join(map(repr, unknown))}" if unknown else "no file type"
+        raise MrsolveError(
+            f"{option}: {what}; give one or more (comma-separated) of {', '.join(supported)}"
+        )
+    return wanted
 
 
 @dataclass(frozen=True)
@@ -173,14 +192,16 @@ def plot_results(
         out_dir: Folder for the files (created).
         static: A static optimization result to draw against the
             activations, or None.
-        formats: File types (``png``, ``pdf``, ``svg``).
+        formats: File types (``png``, ``pdf``, ``svg``; :func:`check_formats`).
         dpi: Resolution of raster files.
 
     Returns:
         The files written, ``<figure>.<format>`` for each of :data:`FIGURES`
-        that has data.
+        that has data. Every file is rendered before the first is written:
+        a format that fails (``pgf`` without LaTeX) leaves nothing.
     """
     Figure, FigureCanvasAgg = require_matplotlib()
+    formats = check_formats(formats)
     if not results:
         raise MrsolveError("give at least one solve output folder")
     ref = results[0]
@@ -246,15 +267,30 @@ def plot_results(
             "reserve torque [N m]",
             None,
         )
-    out = ensure_folder(out_dir)
-    written = []
+    rendered = {}
     for name in FIGURES:
         fig = figures.get(name)
         if fig is None or not any(ax.lines for ax in fig.axes):
             continue
         FigureCanvasAgg(fig)
         for fmt in formats:
-            written.append(
-                write_atomic(out / f"{name}.{fmt}", partial(fig.savefig, dpi=dpi, format=fmt))
-            )
+            rendered[f"{name}.{fmt}"] = _render(fig, fmt, dpi)
+    out = ensure_folder(out_dir)
+    written = []
+    for file_name, data in rendered.items():
+        try:
+            written.append(write_atomic(out / file_name, data))
+        except OSError as e:
+            raise DataFileError(str(out / file_name), f"cannot write ({e.strerror or e})") from e
     return written
+
+
+def _render(fig, fmt: str, dpi: int) -> bytes:
+    """`fig` as a `fmt` file; MrsolveError if matplotlib cannot write it."""
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, dpi=dpi, format=fmt)
+    except (RuntimeError, OSError, ValueError) as e:
+        reason = " ".join(str(e).split())
+        raise MrsolveError(f"matplotlib cannot write {fmt} files here: {reason}") from e
+    return buffer.getvalue()
