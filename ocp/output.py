@@ -32,6 +32,7 @@ overwritten. Later additions (verification reports, figures) go in with
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from mrsolve.kinematics.storage import Table, read_table, sto_text
-from mrsolve.models.exceptions import DataFileError, MrsolveError
+from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 from mrsolve.models.files import ensure_folder, replace_folder, write_atomic
 
 from .problem import MuscleRedundancyProblem, ProblemSpec, build_problem
@@ -68,6 +69,9 @@ __all__ = [
     "problem_from_summary",
     "solve_settings",
     "static_result",
+    "ESTIMATION_SCHEMA",
+    "BATCH_SCHEMA",
+    "check_folder_name",
 ]
 
 SCHEMA = "mrsolve-output"
@@ -77,6 +81,27 @@ SUMMARY = "summary.json"
 ESTIMATED_MODEL = "model_estimated.osim"
 #: Where a failed solve's last iterate goes (never under a result's names).
 FAILED_ITERATE = "failed_iterate"
+
+#: ``"schema"`` of the summaries of the folders that hold several solves:
+#: ``mrsolve estimate``'s (:mod:`mrsolve.ocp.study`) and ``mrsolve batch``'s
+#: (:mod:`mrsolve.ocp.batch`).
+ESTIMATION_SCHEMA = "mrsolve-estimation"
+BATCH_SCHEMA = "mrsolve-batch"
+#: Those folders by schema: what a reader expecting one solve is told they
+#: are, and what the solve folders inside are called
+#: (``mrsolve-from-markers`` is :mod:`mrsolve.ocp.from_markers`'s).
+COMPOSITE_FOLDERS = {
+    ESTIMATION_SCHEMA: ("an estimate's output folder (mrsolve estimate)", "trials' solve folders"),
+    BATCH_SCHEMA: ("a batch's output folder (mrsolve batch)", "trial folders"),
+    "mrsolve-from-markers": ("a from-markers folder (mrsolve from-markers)", "solve folders"),
+}
+#: What the name of a folder inside an output folder (a trial's) may be:
+#: one plain folder name, never a path, '.', '..' or hidden.
+FOLDER_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+FOLDER_NAME_RULE = (
+    "a folder name of letters, digits, '.', '_' and '-', starting with a letter or digit "
+    "(at most 100 characters)"
+)
 
 #: Tables a folder may hold, by name without ``.sto``.
 TABLES = (
@@ -388,11 +413,16 @@ def _read_summary(path: Path) -> dict:
         raise DataFileError(str(path), f"cannot read it as JSON ({e})") from None
     if not isinstance(summary, dict):
         raise DataFileError(str(path), "is not a JSON object")
-    if summary.get("schema") != SCHEMA:
-        raise DataFileError(
-            str(path),
-            "has no mrsolve output schema (written by an older mrsolve?); re-run the solve",
+    schema = summary.get("schema")
+    if schema in COMPOSITE_FOLDERS:
+        raise DataFileError(str(path), _composite_problem(path.parent, schema))
+    if schema != SCHEMA:
+        what = (
+            f"is of schema {schema!r}, not a solve's ({SCHEMA!r})"
+            if isinstance(schema, str) and schema
+            else "has no mrsolve output schema (written by an older mrsolve?)"
         )
+        raise DataFileError(str(path), f"{what}; re-run the solve")
     if summary.get("version") != VERSION:
         raise DataFileError(
             str(path),
@@ -401,13 +431,44 @@ def _read_summary(path: Path) -> dict:
     return summary
 
 
+def _solve_folders(folder: Path, depth: int = 2) -> list[Path]:
+    """The solve output folders under `folder`, `depth` levels deep at
+    most, sorted."""
+    found = []
+    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        try:
+            summary = json.loads((sub / SUMMARY).read_text())
+        except (OSError, ValueError):
+            summary = None
+        if isinstance(summary, dict) and summary.get("schema") == SCHEMA:
+            found.append(sub)
+        elif depth > 1:
+            found += _solve_folders(sub, depth - 1)
+    return found
+
+
+def _composite_problem(folder: Path, schema: str) -> str:
+    """What is wrong with reading `folder`, a folder of several solves, as
+    one solve, and which of its folders would be right."""
+    what, parts = COMPOSITE_FOLDERS[schema]
+    inside = _solve_folders(folder)
+    if not inside:
+        right = f"give one of its {parts} (it holds none yet)"
+    else:
+        listed = ", ".join(str(p) for p in inside[:3])
+        more = f", ... ({len(inside)} in all)" if len(inside) > 3 else ""
+        right = f"give one of its {parts}: {listed}{more}"
+    return f"is {what}, not a solve's output folder; {right}"
+
+
 def read_result(folder: str | Path) -> Result:
     """Read a solve's output folder.
 
     Raises:
         DataFileError: The folder, its ``summary.json`` or its
             ``activations.sto`` is missing or unreadable, or the summary is
-            of another schema or version.
+            of another schema or version (an estimate's or a batch's folder:
+            the message names the solve folders inside it).
     """
     out = Path(folder)
     if not out.is_dir():
@@ -476,10 +537,28 @@ def _flat(v):
 
 
 def solve_settings(summary: dict, *, where: str = SUMMARY) -> dict:
-    """The solve's settings (formulation, transcription, intervals, degree,
-    guess), as :func:`mrsolve.ocp.solver.solve` takes them."""
+    """The settings (formulation, transcription, intervals, degree, guess)
+    of a converged solve, to solve its problem again as it was
+    (:func:`mrsolve.ocp.solver.solve` takes them; ``mrsolve verify``).
+
+    Raises:
+        DataFileError: The summary is of a static optimization, of a solve
+            that did not converge (it has no solution to solve again or to
+            check), or lacks a setting.
+    """
     from .guess import GUESSES
 
+    if summary.get("kind") == "static":
+        raise DataFileError(
+            where, "is a static optimization's; give the output folder of mrsolve solve or run"
+        )
+    if summary.get("converged") is False:
+        raise DataFileError(
+            where,
+            f"records a solve that did not converge (IPOPT: {summary.get('ipopt_status')}), "
+            "so there is no solution to check; solve until it converges (see its diagnosis), "
+            "then verify that folder",
+        )
     try:
         return {
             "formulation": int(summary["formulation"]),
@@ -490,6 +569,16 @@ def solve_settings(summary: dict, *, where: str = SUMMARY) -> dict:
         }
     except (KeyError, TypeError, ValueError) as e:
         raise DataFileError(where, f"no valid {e} entry") from None
+
+
+def check_folder_name(name, option: str, reserved: tuple[str, ...] = ()) -> str:
+    """`name`, if it names one folder inside an output folder
+    (:data:`FOLDER_NAME`) and is none of `reserved`; OptionError naming
+    `option` otherwise (a trial name of ``../x`` would write outside)."""
+    if not isinstance(name, str) or not FOLDER_NAME.fullmatch(name) or name in reserved:
+        rule = FOLDER_NAME_RULE + (f", not {' or '.join(reserved)}" if reserved else "")
+        raise OptionError(option, name, rule)
+    return name
 
 
 def static_result(dynamic: Result) -> Result:

@@ -25,8 +25,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 
 from .estimation import Estimate, estimate, mesh_intervals
+from .output import ESTIMATION_SCHEMA, check_folder_name
 from .parameters import ParameterGroup
 from .problem import ProblemSpec, build_problem
 from .solution import Solution
@@ -35,8 +37,8 @@ from .tracking import fiber_length_agreement, load_fiber_lengths
 
 __all__ = ["Study", "StudyResult", "run_study", "study_files", "fixed_groups"]
 
-#: ``"schema"`` of a study folder's summary.
-SCHEMA = "mrsolve-estimation"
+#: ``"schema"`` and version of a study folder's summary.
+SCHEMA = ESTIMATION_SCHEMA
 VERSION = 1
 
 
@@ -47,7 +49,10 @@ class Study:
     Attributes:
         trials: (name, spec) of the estimation trials: the same model,
             coordinates and ``estimate`` groups, each its own motion, data
-            and measured fiber lengths or EMG.
+            and measured fiber lengths or EMG. Every name, here and in
+            `validation`, is a plain folder name
+            (:func:`~mrsolve.ocp.output.check_folder_name`) of its own
+            (OptionError otherwise).
         validation: (name, spec) of the held-out trials, with measured
             fiber lengths (``fiber_lengths``) to compare with; their
             ``estimate`` is ignored.
@@ -59,6 +64,14 @@ class Study:
     validation: tuple[tuple[str, ProblemSpec], ...] = ()
     formulation: int = 3
     guess: str = "arbitrary"
+
+    def __post_init__(self) -> None:
+        # Each name is a folder of the output (estimation/<name>/,
+        # validation/<name>_generic/): a path would write outside it.
+        every = (*self.trials, *self.validation)
+        names = [check_folder_name(name, "trial name") for name, _ in every]
+        if len(set(names)) != len(names):
+            raise OptionError("trial name", ", ".join(names), "trials of different names")
 
     @property
     def groups(self) -> tuple[ParameterGroup, ...]:

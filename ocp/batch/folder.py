@@ -19,13 +19,12 @@ from pathlib import Path
 from mrsolve.models.exceptions import DataFileError, MrsolveError
 from mrsolve.models.files import replace_folder, write_atomic
 
-from ..output import FAILED_ITERATE, SCHEMA, SUMMARY, VERSION, is_output_folder
+from ..output import BATCH_SCHEMA, FAILED_ITERATE, SCHEMA, SUMMARY, VERSION, is_output_folder
 from .rows import COLUMNS, TrialRow, _error_text
 from .trials import Trial
 from .worker import TrialOutcome, _inputs
 
-#: ``"schema"`` of the batch's own ``summary.json``.
-BATCH_SCHEMA = "mrsolve-batch"
+#: Version of the batch's own ``summary.json`` (of schema BATCH_SCHEMA).
 BATCH_VERSION = 1
 #: The lock a running batch holds in its output folder.
 LOCK_FILE = ".batch.lock"

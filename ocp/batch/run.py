@@ -3,6 +3,7 @@ others submitted to the client and each result taken in as it finishes."""
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import time
 import uuid
@@ -167,24 +168,35 @@ def run_batch(
         MrsolveError: dask is not installed, or the scheduler cannot be
             reached.
     """
+    started = time.perf_counter()
     trials = _as_trials(trials, defaults)
     if workers is not None and (int(workers) != workers or workers < 1):
         raise OptionError("workers", workers, "a number of worker processes >= 1")
     show = ProgressBar() if progress is True else (progress or None)
     _dask()
-    folder = ensure_folder(_check_out(Path(out)))
+    target = _check_out(Path(out))
     names = [t.name for t in trials]
-    with _locked(folder):
+    with contextlib.ExitStack() as stack:
+        # The cluster first: a scheduler that cannot be reached leaves
+        # nothing written (no folder, lock or summary; an earlier batch's
+        # untouched). A batch with nothing to solve needs none.
+        client = None
+        if _first_rows(target, trials, force)[1]:
+            client = stack.enter_context(_client(workers, scheduler))
+        folder = ensure_folder(target)
+        stack.enter_context(_locked(folder))
         _remove_leftovers(folder)
         rows, todo = _first_rows(folder, trials, force)
+        if todo and client is None:  # made incomplete meanwhile by someone else
+            client = stack.enter_context(_client(workers, scheduler))
         summary = _Summary(folder, names, scheduler or "LocalCluster", 0)
+        summary.clock = started
+        summary.workers = len(client.nthreads()) if client is not None else 0
         summary.write(rows, complete=not todo)
         run = _Run(folder, names, rows, summary, show)
         run.report(finished=list(rows.values()), queued=len(todo))
         if todo:
-            with _client(workers, scheduler) as client:
-                summary.workers = len(client.nthreads())
-                _collect(client, todo, run)
+            _collect(client, todo, run)
     return BatchReport(
         folder,
         tuple(rows[n] for n in names if n in rows),

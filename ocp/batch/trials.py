@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from functools import cache
@@ -18,13 +17,11 @@ from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 
 from ..commands import add_problem_options, add_solver_options, problem_spec, solver_options
 from ..guess import GUESSES
-from ..output import SUMMARY
+from ..output import SUMMARY, check_folder_name
 from ..problem import ProblemSpec
 from ..solver import SolverOptions
 from ..transcription import make
 
-#: What a trial name may be: it names a folder.
-NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Trial keys that are file names (relative ones are relative to the batch file).
 FILE_KEYS = ("model", "ik", "loads", "id", "emg", "emg-map", "us")
 #: Solve options a trial cannot set: mrsolve batch decides them.
@@ -128,13 +125,8 @@ class InvalidTrial:
 
 
 def _check_name(name) -> None:
-    if not isinstance(name, str) or not NAME.fullmatch(name) or name in ("summary.csv", SUMMARY):
-        raise OptionError(
-            "name",
-            name,
-            "a folder name of letters, digits, '.', '_' and '-', starting with a letter or "
-            "digit (at most 100 characters)",
-        )
+    # Beside the trials' folders are the batch's summaries.
+    check_folder_name(name, "name", reserved=("summary.csv", SUMMARY))
 
 
 class _TrialParser(argparse.ArgumentParser):

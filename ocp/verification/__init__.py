@@ -76,6 +76,16 @@ of results" and Table 5, run on a solution.
 
 :func:`verify` runs them and returns a :class:`Report`, written as
 ``verification.json`` and ``verification.md``.
+
+A check that cannot be carried out, because the problem it re-solves
+cannot be posed (e.g. a muscle whose tendon, nearly rigid at the limit's
+kT = 1000, leaves its fiber stretched beyond any force bound: the limit
+problem is infeasible; seen on gait2392's tfl_r), fails with the reason
+(:meth:`Check.not_carried_out`) and the other checks still run: what it
+would show was not shown, as when one of its re-solves does not converge.
+A solution that did not converge is not checked: the report has one failed
+``solve`` entry for it (`mrsolve verify` refuses the folder of such a solve
+before any work).
 """
 
 from __future__ import annotations
@@ -83,14 +93,17 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 
-from mrsolve.models.exceptions import OptionError
+from mrsolve.models.exceptions import MrsolveError, OptionError
 
 from ..output import problem_record
 from ..problem import MuscleRedundancyProblem
 from ..solution import Solution
 from ..solver import SolverOptions, solve
+from .costate_check import TITLE as COSTATE_TITLE
 from .costate_check import costate_check, tail_problem
+from .limit_check import TITLE as LIMIT_TITLE
 from .limit_check import limit_check
+from .mesh_check import TITLE as MESH_TITLE
 from .mesh_check import mesh_accuracy_check
 from .report import Check, Progress, Report, quiet
 
@@ -109,6 +122,18 @@ __all__ = [
 CHECKS = ("costate", "limit", "mesh")
 
 
+def _unconverged(solution: Solution) -> Check:
+    return Check(
+        "solve",
+        "Solution",
+        solution.transcribed.form.number,
+        False,
+        "the solve converges",
+        ["IPOPT status"],
+        [[solution.status]],
+    )
+
+
 def verify_solution(
     solution: Solution,
     checks: Sequence[str] = CHECKS,
@@ -118,22 +143,35 @@ def verify_solution(
     progress: Progress = quiet,
 ) -> list[Check]:
     """Run `checks` (names from CHECKS) on one solution (`central`: see
-    :func:`costate_check`)."""
+    :func:`costate_check`). A check that cannot be carried out (its
+    problem cannot be posed: MrsolveError) fails with the reason and the
+    others still run; a solution that did not converge gets one failed
+    ``solve`` check instead."""
     unknown = sorted(set(checks) - set(CHECKS))
     if unknown:
         raise OptionError("checks", unknown[0], ", ".join(CHECKS))
+    if not solution.converged:
+        return [_unconverged(solution)]
     out = []
     run = {
-        "costate": costate_check,
-        "limit": limit_check,
-        "mesh": mesh_accuracy_check,
+        "costate": (costate_check, COSTATE_TITLE),
+        "limit": (limit_check, LIMIT_TITLE),
+        "mesh": (mesh_accuracy_check, MESH_TITLE),
     }
+    number = solution.transcribed.form.number
     for name in CHECKS:
-        if name in checks:
-            extra = {"central": central} if name == "costate" else {}
-            c = run[name](solution, options=options, progress=progress, **extra)
-            progress(f"{c.title} (formulation {c.formulation}): {'pass' if c.passed else 'FAIL'}")
-            out.append(c)
+        if name not in checks:
+            continue
+        check, title = run[name]
+        extra = {"central": central} if name == "costate" else {}
+        started = time.perf_counter()
+        try:
+            c = check(solution, options=options, progress=progress, **extra)
+        except MrsolveError as e:
+            c = Check.not_carried_out(name, title, number, str(e), time.perf_counter() - started)
+        reason = f": {c.error}" if c.error else ""
+        progress(f"{c.title} (formulation {c.formulation}): {c.outcome}{reason}")
+        out.append(c)
     return out
 
 
@@ -152,7 +190,8 @@ def verify(
     progress: Progress = quiet,
 ) -> Report:
     """Solve `problem` with each formulation (unless given in `solutions`)
-    and run the checks on each solution."""
+    and run the checks on each solution (:func:`verify_solution`: a
+    solution that did not converge fails, unchecked)."""
     started = time.perf_counter()
     solutions = dict(solutions or {})
     all_checks: list[Check] = []
@@ -182,19 +221,6 @@ def verify(
                 "solve_seconds": round(sol.solve_seconds, 3),
             }
         )
-        if not sol.converged:
-            all_checks.append(
-                Check(
-                    "solve",
-                    "Solution",
-                    number,
-                    False,
-                    "the solve converges",
-                    ["IPOPT status"],
-                    [[sol.status]],
-                )
-            )
-            continue
         all_checks += verify_solution(
             sol, checks, central=central, options=options, progress=progress
         )

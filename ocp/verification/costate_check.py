@@ -28,6 +28,8 @@ DELTA_NEAR_BOUND = 5e-4
 #: Half step of the central differences reported beside the forward ones
 #: [-] (accepted instead of them where the cost is strongly curved).
 DELTA_CENTRAL = 1e-4
+#: Heading of the check.
+TITLE = "Post-optimality: costate of activation at t0 against finite differences"
 #: Costate criterion |lambda - dJ/da| <= REL * max|dJ/da| + ABS [s].
 COSTATE_REL_TOL = 0.1
 COSTATE_ABS_TOL = 5e-4
@@ -229,7 +231,7 @@ def costate_check(
     passed = bool(ok_all and each.all())
     return Check(
         name="costate",
-        title="Post-optimality: costate of activation at t0 against finite differences",
+        title=TITLE,
         formulation=form.number,
         passed=passed,
         criterion=(

@@ -9,6 +9,7 @@ import time
 import numpy as np
 from mrsolve.muscles.curves import tendon_force_length_inverse
 
+from ..feasibility import InfeasibleProblemError
 from ..formulations import Formulation
 from ..problem import MuscleRedundancyProblem
 from ..solution import Solution
@@ -18,6 +19,8 @@ from .report import Check, Progress, quiet, rms
 
 __all__ = ["limit_check"]
 
+#: Heading of the check.
+TITLE = "Static-dynamic limit: RMS of activations, static against dynamic optimization"
 #: Limit parameters [s], [-] and the required reduction of the RMS.
 LIMIT_TAU = 0.005
 LIMIT_KT = 1000.0
@@ -88,13 +91,20 @@ def limit_check(
     # The hot start (static optimization) is what the limit approaches; from
     # the paper's guess formulation 4's stiff tendons start at forces of
     # ~e^50 F_M0 and IPOPT's restoration fails.
-    lim = solve(
-        limit_p,
-        formulation=form,
-        transcription=tr,
-        guess="hot",
-        options=(options or SolverOptions()).with_(verbose=False),
-    )
+    try:
+        lim = solve(
+            limit_p,
+            formulation=form,
+            transcription=tr,
+            guess="hot",
+            options=(options or SolverOptions()).with_(verbose=False),
+        )
+    except InfeasibleProblemError as e:
+        # A tendon nearly rigid can leave a fiber stretched beyond any
+        # force bound where the compliant one gave way.
+        raise InfeasibleProblemError(
+            f"the limit problem (tau_a = tau_d = {tau:g} s, kT = {kT:g}) cannot be posed: {e}"
+        ) from None
     progress(f"limit check, formulation {form.number}: static optimization, limit parameters")
     so_lim, fixed_iterations, length = _matched_static(limit_p, lim.times, bounds)
     so_slack = static_optimization(
@@ -151,7 +161,7 @@ def limit_check(
     ]
     return Check(
         name="limit",
-        title="Static-dynamic limit: RMS of activations, static against dynamic optimization",
+        title=TITLE,
         formulation=form.number,
         passed=passed,
         criterion=(

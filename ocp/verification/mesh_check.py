@@ -15,6 +15,8 @@ from .report import Check, Progress, quiet, rms
 
 __all__ = ["mesh_accuracy_check"]
 
+#: Heading of the check (followed by the two meshes).
+TITLE = "Mesh accuracy: RMS of excitations"
 #: Mesh accuracy: refinement factor and the largest accepted RMS [-].
 MESH_FACTOR = 2
 MESH_RMS_THRESHOLD = 0.005
@@ -52,7 +54,7 @@ def mesh_accuracy_check(
     rows = [["all muscles", overall]] + [[n, v] for n, v in zip(p.muscles.names, per, strict=True)]
     return Check(
         name="mesh",
-        title=f"Mesh accuracy: RMS of excitations, {tr.intervals} against {n_fine} intervals",
+        title=f"{TITLE}, {tr.intervals} against {n_fine} intervals",
         formulation=form.number,
         passed=passed,
         criterion=f"RMS <= {threshold:g} (paper: 0.0019 to 0.0026), both solves converged",

@@ -38,6 +38,10 @@ class Check:
         figures: The figures by name (JSON-ready).
         notes: Remarks (what was compared, solver outcomes).
         seconds: Wall time [s].
+        error: Why the check could not be carried out (its problem cannot
+            be posed, e.g. the limit parameters make it infeasible), or
+            None when it was. A check not carried out has not passed: the
+            property it checks was not shown.
     """
 
     name: str
@@ -50,6 +54,32 @@ class Check:
     figures: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    error: str | None = None
+
+    @classmethod
+    def not_carried_out(
+        cls, name: str, title: str, formulation: int, error: str, seconds: float = 0.0
+    ) -> Check:
+        """A check whose problem could not be posed or solved at all
+        (`error`, one line): failed, with the reason."""
+        return cls(
+            name=name,
+            title=title,
+            formulation=formulation,
+            passed=False,
+            criterion="the check is carried out",
+            columns=["could not be carried out"],
+            rows=[[error]],
+            seconds=seconds,
+            error=error,
+        )
+
+    @property
+    def outcome(self) -> str:
+        """``pass``, ``FAIL``, or ``FAIL (not carried out)``."""
+        if self.passed:
+            return "pass"
+        return "FAIL" if self.error is None else "FAIL (not carried out)"
 
     def to_json(self) -> dict:
         return {
@@ -63,6 +93,7 @@ class Check:
             "figures": self.figures,
             "notes": self.notes,
             "seconds": round(self.seconds, 3),
+            "error": self.error,
         }
 
     def to_markdown(self) -> str:
@@ -76,8 +107,7 @@ class Check:
             return str(v)
 
         lines = [
-            f"## {self.title} (formulation {self.formulation}): "
-            f"{'PASS' if self.passed else 'FAIL'}",
+            f"## {self.title} (formulation {self.formulation}): {self.outcome.upper()}",
             "",
             f"Criterion: {self.criterion}",
             "",
