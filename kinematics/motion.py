@@ -38,6 +38,10 @@ __all__ = ["coordinate_values", "check_motion", "Motion", "load_motion", "IMPLAU
 #: beyond it (a million radians, a thousand kilometres) is an export fault,
 #: and computing with it only overflows into results that name no input.
 IMPLAUSIBLE_COORDINATE = 1e6
+#: A rotational coordinate of a file in radians beyond this, and beyond
+#: twice its own range, is in degrees [rad] (two turns: no joint turns that
+#: far, while a degree column of a gait trial passes 12.6 deg somewhere).
+DEGREES_LIKE_RADIANS = 4.0 * math.pi
 
 
 def _listed(names: list[str]) -> str:
@@ -50,8 +54,10 @@ def check_motion(model: Model, table: Table) -> None:
     a warning naming them, and so are the model's coordinates the file lacks
     (they keep their default values); both at once look like a renamed
     column and are refused, as are a file naming none of the model's
-    coordinates, non-finite values and coordinate values beyond
-    :data:`IMPLAUSIBLE_COORDINATE` (DataFileError)."""
+    coordinates, non-finite values, coordinate values beyond
+    :data:`IMPLAUSIBLE_COORDINATE` and rotational ones of a file in radians
+    beyond :data:`DEGREES_LIKE_RADIANS` and twice their range (degrees
+    labelled radians) (DataFileError)."""
     names = set(model.coordinate_names)
     unknown = [lab for lab in table.labels if lab not in names]
     where = table.source or "motion"
@@ -90,7 +96,21 @@ def check_motion(model: Model, table: Table) -> None:
     for k, label in enumerate(table.labels):
         if label not in names:
             continue
-        degrees = table.in_degrees and model.coordinate(label).motion_type == "rotational"
+        coordinate = model.coordinate(label)
+        rotational = coordinate.motion_type == "rotational"
+        if rotational and not table.in_degrees:
+            limit = max(DEGREES_LIKE_RADIANS, 2.0 * max(abs(v) for v in coordinate.range))
+            rows = np.flatnonzero(np.abs(table.data[:, k]) > limit)
+            if rows.size:
+                r = rows[0]
+                raise DataFileError(
+                    where,
+                    f"column {label!r} reaches {table.data[r, k]:g} at time {table.times[r]} s, "
+                    f"but the file says inDegrees=no: that many radians is no pose (beyond "
+                    f"{limit:.3g} rad), the values look like degrees; set inDegrees=yes in "
+                    "its header",
+                )
+        degrees = table.in_degrees and rotational
         limit = IMPLAUSIBLE_COORDINATE * (180.0 / np.pi if degrees else 1.0)
         rows = np.flatnonzero(np.abs(table.data[:, k]) > limit)
         if rows.size:

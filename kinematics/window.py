@@ -33,7 +33,19 @@ from .filtering import cutoff_frequency
 from .motion import Motion
 from .storage import read_table
 
-__all__ = ["WindowData", "window_data"]
+__all__ = ["MIN_WINDOW_FRAMES", "WindowData", "window_data"]
+
+#: The fewest motion frames a window (padded) is made of: its geometry and
+#: torques are splined through them, which takes two.
+MIN_WINDOW_FRAMES = 2
+#: Inverse dynamics may miss the window's ends by this fraction of its own
+#: frame spacing (OpenSim writes its ID times rounded, e.g. -5e-07 s and
+#: 2.4999985 s for 0 s to 2.5 s): the ends are then clipped onto the file's.
+ID_TIME_TOLERANCE = 1e-3
+#: A column of an inverse dynamics file named after a rotational coordinate
+#: and within this of the coordinate's range everywhere looks like angles
+#: [rad] (moments of a real trial leave the range somewhere).
+ANGLE_RANGE_MARGIN = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,6 +124,12 @@ def window_data(
                 f"independent coordinates: {c} is set by a coupler from "
                 f"{', '.join(k.independent)}; balance that one",
             )
+        if c not in motion.table.labels:
+            raise DataFileError(
+                motion.table.source or "motion",
+                f"no column for coordinate {c}, which --coordinates balances; its motion "
+                "is needed (add the column, or balance other coordinates)",
+            )
     if pad_frames < 0:
         raise OptionError("pad", pad_frames, "a number of frames >= 0")
     cutoff = cutoff_frequency(cutoff_hz)
@@ -121,6 +139,15 @@ def window_data(
     hi = min(int(idx[-1]) + pad_frames, times_all.size - 1)
     times = times_all[lo : hi + 1]
     _, evaluate = coordinate_splines(motion, cutoff)
+    if times.size < MIN_WINDOW_FRAMES:
+        raise DataFileError(
+            motion.table.source or "motion",
+            f"--t0 {times_all[0] if t0 is None else t0} s to --t1 "
+            f"{times_all[-1] if t1 is None else t1} s holds {idx.size} frame "
+            f"({', '.join(f'{t:g} s' for t in times_all[idx])}), {times.size} with --pad "
+            f"{pad_frames}; the problem needs at least {MIN_WINDOW_FRAMES}: widen the time "
+            "range or raise --pad",
+        )
     q, qd = evaluate(times, 0), evaluate(times, 1)
     geo = path_geometry(motion.skeleton, q, qd)
     names = model.coordinate_names
@@ -161,16 +188,62 @@ def _torques_from_file(motion: Motion, path, coordinates, times) -> np.ndarray:
     from .pipeline import generalized_force_label
 
     table = read_table(path)
-    cols = []
+    cols, bare = [], []
     for c in coordinates:
         label = generalized_force_label(motion.model, c)
         if label not in table.labels and c not in table.labels:
             raise DataFileError(str(path), f"no column {label!r} (or {c!r}) for coordinate {c}")
+        if label not in table.labels:
+            bare.append(c)
         cols.append(table.column(label if label in table.labels else c))
-    if times[0] < table.times[0] - 1e-6 or times[-1] > table.times[-1] + 1e-6:
+    if bare:
+        _refuse_motion(motion, table, bare)
+    spacing = float(np.diff(table.times).min()) if table.n_rows > 1 else 0.0
+    tol = max(1e-6, ID_TIME_TOLERANCE * spacing)
+    if times[0] < table.times[0] - tol or times[-1] > table.times[-1] + tol:
         raise DataFileError(
             str(path),
             f"inverse dynamics cover {table.times[0]} s to {table.times[-1]} s; the problem "
             f"needs {times[0]} s to {times[-1]} s",
         )
-    return cubic_spline(table.times, np.column_stack(cols))(times)
+    if table.n_rows < 2:
+        raise DataFileError(str(path), "1 frame; inverse dynamics need at least 2 to spline")
+    at = np.clip(times, table.times[0], table.times[-1])
+    return cubic_spline(table.times, np.column_stack(cols))(at)
+
+
+def _refuse_motion(motion: Motion, table, bare: list[str]) -> None:
+    """Refuse an inverse dynamics file whose columns named after the
+    coordinates `bare` (taken for want of ``_moment``/``_force`` columns)
+    hold a motion, not generalized forces: the file is in degrees (no
+    generalized force is), or every column is a coordinate of the model and
+    each rotational one stays within its coordinate's range, as angles do
+    (DataFileError)."""
+    model = motion.model
+    where = str(table.source or "inverse dynamics")
+    listed = ", ".join(bare[:3]) + (" ..." if len(bare) > 3 else "")
+    advice = (
+        "give the inverse dynamics (generalized forces, columns <coordinate>_moment or "
+        "_force) with --id"
+    )
+    if table.in_degrees:
+        raise DataFileError(
+            where,
+            f"looks like a motion, not generalized forces: it is in degrees (inDegrees=yes) "
+            f"and its columns {listed} are coordinate names; {advice}",
+        )
+    names = set(model.coordinate_names)
+    rotational = [lab for lab in table.labels if lab in motion.rotational_labels()]
+    if not rotational or any(lab not in names for lab in table.labels):
+        return
+    for lab in rotational:
+        lo, hi = model.coordinate(lab).range
+        v = table.column(lab)
+        if v.min() < lo - ANGLE_RANGE_MARGIN or v.max() > hi + ANGLE_RANGE_MARGIN:
+            return
+    raise DataFileError(
+        where,
+        f"looks like a motion, not generalized forces: its columns are the model's "
+        f"coordinates (e.g. {listed}) and every rotational one stays within its "
+        f"coordinate's range, as joint angles do; {advice}",
+    )

@@ -20,6 +20,7 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+from mrsolve.models.exceptions import DataFileError
 from mrsolve.models.files import write_atomic
 from mrsolve.models.paths import cache_dir
 
@@ -45,13 +46,19 @@ def _code_digest() -> bytes:
     return h.digest()
 
 
-def window_key(motion: Motion, settings: dict, files: list[str | Path]) -> str:
+def window_key(motion: Motion, settings: dict, files: list[tuple[str | Path, str]]) -> str:
     """The cache key of a window of `motion` with `settings` (JSON-able)
-    computed from `files` besides the model and the motion."""
+    computed from `files` besides the model and the motion: (path, what it
+    is) pairs; a missing one is refused (DataFileError) with what it is, as
+    the computation would refuse it."""
     h = hashlib.sha256(f"window {FORMAT}".encode())
     h.update(_code_digest())
     h.update(json.dumps(settings, sort_keys=True).encode())
-    for f in (motion.model.source, motion.table.source, *files):
+    for f in (motion.model.source, motion.table.source):
+        h.update(Path(f).read_bytes())
+    for f, what in files:
+        if not Path(f).is_file():
+            raise DataFileError(str(f), f"file not found (expected {what})")
         h.update(Path(f).read_bytes())
     return h.hexdigest()[:32]
 
@@ -68,8 +75,14 @@ def cached_window_data(
     loads, id_file = options.get("loads"), options.get("id_file")
     if os.environ.get("MRSOLVE_NO_WINDOW_CACHE") == "1" or not motion.table.source:
         return window_data(motion, coordinates, t0, t1, **options)
-    files = [] if loads is None else [loads, loads_datafile(loads)]
-    files += [] if id_file is None else [id_file]
+    files = []
+    if loads is not None:
+        files += [
+            (loads, "an OpenSim ExternalLoads .xml"),
+            (loads_datafile(loads), f"the loads .mot that the <datafile> of {loads} names"),
+        ]
+    if id_file is not None:
+        files.append((id_file, "an inverse dynamics .sto or .mot file"))
     # The files are keyed by their bytes, the rest by value.
     settings = {
         k: v if k not in ("loads", "id_file") else v is not None for k, v in options.items()

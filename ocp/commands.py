@@ -75,20 +75,34 @@ def problem_spec(a: argparse.Namespace):
         # The example's own settings stand where the command line keeps
         # the defaults.
         keep = {k: v for k, v in common.items() if k not in ex.options or v != _DEFAULTS.get(k)}
-        return ex.spec(**keep)
-    from .problem import ProblemSpec
+        spec = ex.spec(**keep)
+    else:
+        from .problem import ProblemSpec
 
-    coords = tuple(c.strip() for c in a.coordinates.split(",") if c.strip())
-    return ProblemSpec(
-        model=a.model,
-        motion=a.ik,
-        coordinates=coords,
-        t0=a.t0,
-        t1=a.t1,
-        loads=a.loads,
-        id_file=a.id,
-        **common,
-    )
+        coords = tuple(c.strip() for c in a.coordinates.split(",") if c.strip())
+        spec = ProblemSpec(
+            model=a.model,
+            motion=a.ik,
+            coordinates=coords,
+            t0=a.t0,
+            t1=a.t1,
+            loads=a.loads,
+            id_file=a.id,
+            **common,
+        )
+    # The --emg-* options change the EMG of the command line or the
+    # example's; without EMG they would be ignored.
+    given = _emg_options_given(a)
+    if given and spec.emg is None:
+        from mrsolve.models.exceptions import OptionError
+
+        name = next(iter(given))
+        raise OptionError(
+            f"emg-{name}",
+            getattr(a, f"emg_{name}"),
+            "EMG to apply it to: --emg and --emg-map, or an example with EMG",
+        )
+    return spec.with_(emg=replace(spec.emg, **given)) if given else spec
 
 
 def _pair_option(name: str, text: str) -> tuple[float, float]:
@@ -128,6 +142,21 @@ def _informed(a: argparse.Namespace) -> dict:
     if a.estimate:
         out["estimate"] = tuple(parse_group(text) for text in a.estimate)
     return out
+
+
+#: The defaults of the EMG options (an example's EMG settings stand where
+#: the command line keeps them).
+_EMG_DEFAULTS = {"mode": "track", "bound": 0.1, "scale": "0.01,5", "weight": 1.0}
+
+
+def _emg_options_given(a: argparse.Namespace) -> dict:
+    """The EMGSpec fields of the --emg-* options given a value other than
+    the default (scale as a pair)."""
+    given = {k: getattr(a, f"emg_{k}") for k in _EMG_DEFAULTS}
+    given = {k: v for k, v in given.items() if v != _EMG_DEFAULTS[k]}
+    if "scale" in given:
+        given["scale"] = _pair_option("emg-scale", given["scale"])
+    return given
 
 
 #: The defaults of the problem options (an example's own settings replace
@@ -432,16 +461,19 @@ def _print_comparison(c: dict) -> None:
     def reserves(d):
         return ", ".join(f"{k} {v:.3g}" for k, v in d.items())
 
+    def number(v):
+        return "undefined" if v is None else f"{v:.3f}"
+
     print(
-        f"EMG vs excitations: mean correlation {c['mean_correlation_without_emg']:.3f} without "
-        f"EMG, {c['mean_correlation_with_emg']:.3f} with; mean RMS "
+        f"EMG vs excitations: mean correlation {number(c['mean_correlation_without_emg'])} "
+        f"without EMG, {number(c['mean_correlation_with_emg'])} with; mean RMS "
         f"{c['mean_rms_without_emg']:.3f} -> {c['mean_rms_with_emg']:.3f}; RMS reserves "
         f"[N m] {reserves(c['reserve_rms_without_emg'])} -> {reserves(c['reserve_rms_with_emg'])}"
     )
 
 
 def _static(a: argparse.Namespace) -> int:
-    from .output import check_output_folder, write_static
+    from .output import FAILED_ITERATE, check_output_folder, write_static
     from .problem import build_problem
     from .static_optimization import static_optimization
 
@@ -461,6 +493,8 @@ def _static(a: argparse.Namespace) -> int:
     written = write_static(out, so, problem)
     for p in written if not a.quiet else ():
         print(f"wrote {p}")
+    if not so.converged:
+        print(f"{so.status}: its iterate is in {out / FAILED_ITERATE} (not results)")
     print(
         f"static optimization: {so.status}, {so.times.size} frames in {so.solve_seconds:.2f} s "
         f"(total {time.perf_counter() - started:.2f} s); results in {out}"
@@ -557,7 +591,7 @@ def _verify(a: argparse.Namespace) -> int:
     for p in add_files(out, report.files()):
         print(f"wrote {p}")
     for c in report.checks:
-        print(f"  {'pass' if c.passed else 'FAIL'}  {c.name:8s} formulation {c.formulation}")
+        print(f"  {c.outcome}  {c.name:8s} formulation {c.formulation}")
     print(
         f"verification {'passed' if report.passed else 'FAILED'}: "
         f"{sum(c.passed for c in report.checks)} of {len(report.checks)} checks in "
@@ -695,16 +729,29 @@ def _informed_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--emg-mode",
-        default="track",
+        default=_EMG_DEFAULTS["mode"],
         choices=("track", "bound", "driven"),
         help="track: weighted (excitation - scaled EMG)^2 in the cost; bound: activation "
         "within +-EMG-BOUND of the scaled EMG; driven: bound with 0",
     )
-    g.add_argument("--emg-bound", type=float, default=0.1, help="the band's half-width [-]")
     g.add_argument(
-        "--emg-scale", default="0.01,5", metavar="MIN,MAX", help="each channel's scale factor"
+        "--emg-bound",
+        type=float,
+        default=_EMG_DEFAULTS["bound"],
+        help="the band's half-width [-]",
     )
-    g.add_argument("--emg-weight", type=float, default=1.0, help="weight of EMG tracking")
+    g.add_argument(
+        "--emg-scale",
+        default=_EMG_DEFAULTS["scale"],
+        metavar="MIN,MAX",
+        help="each channel's scale factor",
+    )
+    g.add_argument(
+        "--emg-weight",
+        type=float,
+        default=_EMG_DEFAULTS["weight"],
+        help="weight of EMG tracking",
+    )
     g.add_argument("--us", metavar="US.mot", help="measured fiber lengths [mm], columns = muscles")
     g.add_argument("--us-weight", type=float, default=1.0, help="weight of fiber length tracking")
     g.add_argument(
@@ -855,7 +902,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="check a solution: costate (Table 5), static-dynamic limit, mesh accuracy",
         description="Re-solve a solve's problem (its output folder's summary.json) or an "
         "example and run the paper's verification checks; writes verification.json and "
-        "verification.md; exit code 0 when every check passes, 1 when one fails.",
+        "verification.md; exit code 0 when every check passes, 1 when one fails. A check that "
+        "cannot be carried out fails with its reason; the others still run. A folder whose "
+        "solve did not converge is refused (exit 2): there is no solution to verify.",
     )
     p.add_argument("folder", nargs="?", help="output folder of `mrsolve solve` or `mrsolve run`")
     p.add_argument("--example", choices=("gait10dof18musc", "gait2392"), help="verify an example")

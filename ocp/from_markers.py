@@ -46,7 +46,7 @@ from mrsolve.models.files import ensure_folder, replace_folder
 from mrsolve.models.osim import read_osim
 from mrsolve.models.osim_writer import write_osim
 
-from .output import is_output_folder, solution_files
+from .output import FROM_MARKERS_SCHEMA, is_output_folder, solution_files
 from .problem import ProblemSpec, build_problem
 from .solution import Solution
 from .solver import SolverOptions, solve
@@ -54,7 +54,7 @@ from .solver import SolverOptions, solve
 __all__ = ["MarkerTrial", "FromMarkers", "run_from_markers"]
 
 #: ``"schema"`` of the top folder's summary.
-SCHEMA = "mrsolve-from-markers"
+SCHEMA = FROM_MARKERS_SCHEMA
 VERSION = 1
 STAGES = ("scale", "ik", "id", "solve")
 

@@ -9,10 +9,13 @@ collocation. Its layout (which entry of w and g is what) is one
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import os
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 
 from .formulations import (
     Formulation,
@@ -27,7 +30,18 @@ from .layout import Layout
 from .problem import MuscleRedundancyProblem
 from .transcription import Transcription
 
-__all__ = ["PointGraph", "Transcribed", "transcribe"]
+__all__ = ["PointGraph", "Transcribed", "check_reported_mesh", "check_size", "transcribe"]
+
+#: Memory an NLP takes per variable while IPOPT solves it, about [bytes]
+#: (gait10dof18musc's right leg, 9 muscles, formulation 3, LGR, 117
+#: variables per interval: 0.44 GB at 1000 intervals, 1.17 GB at 4000, i.e.
+#: 2.1 kB per variable more; rounded up).
+BYTES_PER_VARIABLE = 2500
+#: The memory assumed where the machine's cannot be read [bytes].
+ASSUMED_MEMORY = 16 * 2**30
+#: Results are reported at the mesh points within the reported window
+#: (:class:`~mrsolve.ocp.solution.Solution`); a time series needs two.
+MIN_REPORTED_POINTS = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,8 +149,10 @@ def transcribe(
     control are held (:meth:`Transcription.initial_slopes`); with the initial
     state imposed there is no such freedom to remove. `theta`: the static
     parameters' symbol, when several trials share it (default: a new one)."""
-    fn = point_function(problem, form)
     x_stack, u_stack, path_stack = form.stacks(problem)
+    check_size(problem, x_stack.size, u_stack.size, transcription)
+    check_reported_mesh(problem, transcription)
+    fn = point_function(problem, form)
     t0, t1 = problem.solve_t0, problem.solve_t1
     h = (t1 - t0) / transcription.intervals
     ts = transcription.state_times(t0, t1)
@@ -193,4 +209,73 @@ def transcribe(
         lbg,
         ubg,
         free_start,
+    )
+
+
+def _memory() -> int:
+    """The machine's physical memory [bytes] (ASSUMED_MEMORY if unknown)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return ASSUMED_MEMORY
+
+
+def check_size(
+    problem: MuscleRedundancyProblem, nx: int, nu: int, transcription: Transcription
+) -> None:
+    """Refuse a mesh whose NLP (nx states and nu controls per point) would
+    need more memory than the machine has (OptionError naming the most
+    intervals that fit), before anything of that size is allocated."""
+    ns, nc = transcription.point_counts()
+    need = (nx * ns + nu * nc) * BYTES_PER_VARIABLE
+    have = _memory()
+    if need <= have:
+        return
+    per_interval = need / transcription.intervals
+    fit = max(1, int(have // per_interval))
+    raise OptionError(
+        "intervals",
+        transcription.intervals,
+        f"at most {fit} intervals: the NLP of {problem.n_muscles} muscles and "
+        f"{problem.n_coordinates} coordinates over {transcription.intervals} intervals would "
+        f"need about {need / 2**30:.3g} GB of memory, and this machine has "
+        f"{have / 2**30:.3g} GB (the paper's 100 intervals resolve a gait cycle)",
+    )
+
+
+def _reported_points(problem: MuscleRedundancyProblem, transcription: Transcription) -> int:
+    """How many mesh points with controls lie within the reported window (as
+    :meth:`~mrsolve.ocp.solution.Solution.times` picks them)."""
+    si = transcription.mesh_state_index()
+    times = transcription.state_times(problem.solve_t0, problem.solve_t1)[si]
+    inside = (times >= problem.t0 - 1e-9) & (times <= problem.t1 + 1e-9)
+    return int(np.count_nonzero(inside & np.isin(si, transcription.control_state_index())))
+
+
+def check_reported_mesh(problem: MuscleRedundancyProblem, transcription: Transcription) -> None:
+    """Refuse a mesh too coarse to report results: fewer than
+    MIN_REPORTED_POINTS mesh points (with controls) within the reported
+    window [t0, t1] (OptionError naming the fewest intervals that give
+    them)."""
+    found = _reported_points(problem, transcription)
+    if found >= MIN_REPORTED_POINTS:
+        return
+    # The fewest intervals that report enough; a step of at most 1 / (MIN + 1)
+    # of the reported window surely does.
+    width = problem.t1 - problem.t0
+    span = problem.solve_t1 - problem.solve_t0
+    n = transcription.intervals + 1
+    surely = math.ceil(span * (MIN_REPORTED_POINTS + 1) / width) if width > 0 else n
+    while n < surely and (
+        _reported_points(problem, replace(transcription, intervals=n)) < MIN_REPORTED_POINTS
+    ):
+        n += 1
+    raise OptionError(
+        "intervals",
+        transcription.intervals,
+        f"at least {n} intervals: a {transcription.name} mesh of {transcription.intervals} "
+        f"interval{'' if transcription.intervals == 1 else 's'} over the solved window "
+        f"{problem.solve_t0:g} s to {problem.solve_t1:g} s has {found} mesh "
+        f"point{'' if found == 1 else 's'} within {problem.t0:g} s to {problem.t1:g} s, "
+        f"where the results are reported; they need {MIN_REPORTED_POINTS}",
     )

@@ -87,13 +87,14 @@ FAILED_ITERATE = "failed_iterate"
 #: (:mod:`mrsolve.ocp.batch`).
 ESTIMATION_SCHEMA = "mrsolve-estimation"
 BATCH_SCHEMA = "mrsolve-batch"
+FROM_MARKERS_SCHEMA = "mrsolve-from-markers"
 #: Those folders by schema: what a reader expecting one solve is told they
 #: are, and what the solve folders inside are called
-#: (``mrsolve-from-markers`` is :mod:`mrsolve.ocp.from_markers`'s).
+#: (``FROM_MARKERS_SCHEMA`` is :mod:`mrsolve.ocp.from_markers`'s).
 COMPOSITE_FOLDERS = {
     ESTIMATION_SCHEMA: ("an estimate's output folder (mrsolve estimate)", "trials' solve folders"),
     BATCH_SCHEMA: ("a batch's output folder (mrsolve batch)", "trial folders"),
-    "mrsolve-from-markers": ("a from-markers folder (mrsolve from-markers)", "solve folders"),
+    FROM_MARKERS_SCHEMA: ("a from-markers folder (mrsolve from-markers)", "solve folders"),
 }
 #: What the name of a folder inside an output folder (a trial's) may be:
 #: one plain folder name, never a path, '.', '..' or hidden.
@@ -319,9 +320,13 @@ def write_static(
     folder: str | Path, so: StaticSolution, problem: MuscleRedundancyProblem
 ) -> list[Path]:
     """Write a static optimization's tables and ``summary.json`` as the
-    whole content of `folder`."""
+    whole content of `folder`; one that did not converge has its iterate
+    under ``failed_iterate/``, as a failed solve."""
     out = Path(folder)
-    files = _files(out, static_tables(so), static_summary(so, problem))
+    tables = static_tables(so)
+    if not so.converged:
+        tables = {f"{FAILED_ITERATE}/{name}": t for name, t in tables.items()}
+    files = _files(out, tables, static_summary(so, problem))
     return replace_folder(out, files, is_output_folder)
 
 

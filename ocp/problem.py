@@ -52,6 +52,16 @@ def _pair(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
+def _refuse_repeats(option: str, names) -> None:
+    """Refuse a list of names that names one twice (OptionError): each would
+    be a column of the results twice."""
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise OptionError(option, ",".join(names), f"each name once ({name} is repeated)")
+        seen.add(name)
+
+
 @dataclass(frozen=True)
 class Bounds:
     """Bounds of the paper (its defaults).
@@ -181,8 +191,10 @@ class ProblemSpec:
         object.__setattr__(self, "coordinates", tuple(coords))
         if not self.coordinates:
             raise OptionError("coordinates", self.coordinates, "at least one coordinate")
+        _refuse_repeats("coordinates", self.coordinates)
         if self.muscles is not None:
             object.__setattr__(self, "muscles", tuple(self.muscles) or None)
+            _refuse_repeats("muscles", self.muscles or ())
         if self.loads and self.id_file:
             raise OptionError("loads", self.loads, "loads or an inverse dynamics file, not both")
         for name in ("t0", "t1"):
@@ -193,26 +205,27 @@ class ProblemSpec:
             raise OptionError("t1", self.t1, f"a time after t0 = {self.t0} s")
         if int(self.pad_frames) != self.pad_frames or self.pad_frames < 0:
             raise OptionError("pad", self.pad_frames, "a number of frames >= 0")
+        if self.cutoff_hz is not None and not math.isfinite(float(self.cutoff_hz)):
+            raise OptionError(
+                "cutoff", self.cutoff_hz, "a finite cutoff > 0 Hz, or a negative value for none"
+            )
         object.__setattr__(self, "cutoff_hz", cutoff_frequency(self.cutoff_hz))
         if self.curves not in CURVE_SETS:
             raise OptionError("curves", self.curves, " or ".join(CURVE_SETS))
         if not isinstance(self.bounds, Bounds):
             object.__setattr__(self, "bounds", Bounds(**dict(self.bounds)))
-        for name in ("weight", "max_reserve", "tendon_force_scale"):
-            if not float(getattr(self, name)) > 0:
-                raise OptionError(name, getattr(self, name), "a number > 0")
+        for name in ("weight", "max_reserve", "tendon_force_scale", "effort_weight"):
+            if not 0 < float(getattr(self, name)) < math.inf:
+                raise OptionError(name, getattr(self, name), "a finite number > 0")
         for name in ("tau_a", "tau_d", "kT"):
             v = getattr(self, name)
-            if v is not None and not float(v) > 0:
-                raise OptionError(name, v, "a number > 0 (or none for the default)")
-        if not float(self.fiber_damping) >= 0:
-            raise OptionError("fiber_damping", self.fiber_damping, "a number >= 0")
+            if v is not None and not 0 < float(v) < math.inf:
+                raise OptionError(name, v, "a finite number > 0 (or none for the default)")
+        for name in ("fiber_damping", "activation_weight"):
+            if not 0 <= float(getattr(self, name)) < math.inf:
+                raise OptionError(name, getattr(self, name), "a finite number >= 0")
         if self.rigid_tendons not in ("model", "all", "none"):
             raise OptionError("rigid_tendons", self.rigid_tendons, "model, all or none")
-        if not float(self.effort_weight) > 0:
-            raise OptionError("effort_weight", self.effort_weight, "a number > 0")
-        if not float(self.activation_weight) >= 0:
-            raise OptionError("activation_weight", self.activation_weight, "a number >= 0")
         if isinstance(self.emg, dict):
             object.__setattr__(self, "emg", EMGSpec.from_dict(self.emg))
         if isinstance(self.fiber_lengths, (str, Path)):
@@ -446,13 +459,20 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
         cutoff_hz=spec.cutoff_hz,
     )
     model = motion.model
+    spans = np.abs(window.moment_arm).max(axis=(0, 2)) > MOMENT_ARM_THRESHOLD
     if spec.muscles is not None:
         for name in spec.muscles:
             if name not in window.muscles:
                 raise OptionError("muscles", name, f"muscles of {model.source}")
+            if not spans[window.muscles.index(name)]:
+                raise OptionError(
+                    "muscles",
+                    name,
+                    f"muscles that span a balanced coordinate; {name} has no moment arm "
+                    f"about {', '.join(spec.coordinates)} (above {MOMENT_ARM_THRESHOLD:g} m)",
+                )
         names = list(spec.muscles)
     else:
-        spans = np.abs(window.moment_arm).max(axis=(0, 2)) > MOMENT_ARM_THRESHOLD
         names = [m for m, s in zip(window.muscles, spans, strict=True) if s]
     if not names:
         raise MrsolveError(f"no muscle of {model.source} spans {', '.join(spec.coordinates)}")

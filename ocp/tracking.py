@@ -96,8 +96,8 @@ class EMGSpec:
         if not (math.isfinite(self.bound) and self.bound >= 0):
             raise OptionError("emg bound", self.bound, "a number >= 0")
         lo, hi = (float(v) for v in self.scale)
-        if not 0 < lo <= hi:
-            raise OptionError("emg scale", self.scale, "bounds 0 < min <= max")
+        if not 0 < lo <= hi < math.inf:
+            raise OptionError("emg scale", self.scale, "finite bounds 0 < min <= max")
         object.__setattr__(self, "scale", (lo, hi))
         if not (math.isfinite(self.weight) and self.weight >= 0):
             raise OptionError("emg weight", self.weight, "a number >= 0")
@@ -318,6 +318,14 @@ def load_emg(spec: EMGSpec, muscles: tuple[str, ...], t0: float, t1: float) -> E
             f"channel {channels[k]!r} reaches {high[k]:.4g}; give envelopes normalized to "
             f"about [0, 1] (at most {EMG_MAX:g})",
         )
+    silent = [ch for k, ch in enumerate(channels) if not values[inside, k].any()]
+    if silent:
+        warnings.warn(
+            f"{spec.file}: channels {', '.join(silent)} are 0 throughout {t0:g} s to {t1:g} s "
+            "(no signal): their muscles are informed towards 0, and their correlation with "
+            "the excitations is undefined (null in summary.json)",
+            stacklevel=2,
+        )
     order = np.argsort(rows, kind="stable")
     return EMGData(
         spec,
@@ -366,8 +374,9 @@ def load_fiber_lengths(
 
 def emg_agreement(sol, emg: EMGData | None = None, scales: np.ndarray | None = None) -> list[dict]:
     """How a solution's excitations agree with EMG, per EMG muscle, over the
-    reported window's mesh points: Pearson correlation [-] and RMS of
-    excitation minus scaled EMG [-].
+    reported window's mesh points: Pearson correlation [-] (None where
+    the EMG or the excitation is constant, with ``correlation_undefined``
+    saying which) and RMS of excitation minus scaled EMG [-].
 
     Args:
         sol: A :class:`~mrsolve.ocp.solution.Solution`.
@@ -384,16 +393,21 @@ def emg_agreement(sol, emg: EMGData | None = None, scales: np.ndarray | None = N
     for muscle, channel in zip(emg.muscles, emg.channel_of, strict=True):
         e = sol.excitations[:, muscle]
         x = envelope[:, channel]
-        r = float(np.corrcoef(e, x)[0, 1]) if e.std() > 0 and x.std() > 0 else float("nan")
-        rows.append(
-            {
-                "muscle": names[muscle],
-                "channel": emg.channels[channel],
-                "scale": float(scales[channel]),
-                "correlation": r,
-                "rms": float(np.sqrt(np.mean((e - scales[channel] * x) ** 2))),
-            }
-        )
+        row = {
+            "muscle": names[muscle],
+            "channel": emg.channels[channel],
+            "scale": float(scales[channel]),
+            "correlation": None,
+            "rms": float(np.sqrt(np.mean((e - scales[channel] * x) ** 2))),
+        }
+        # Pearson's r of a constant series is 0/0: null (valid JSON), with why.
+        if x.std() == 0:
+            row["correlation_undefined"] = "the EMG channel is constant over the window"
+        elif e.std() == 0:
+            row["correlation_undefined"] = "the excitation is constant over the window"
+        else:
+            row["correlation"] = float(np.corrcoef(e, x)[0, 1])
+        rows.append(row)
     return rows
 
 
@@ -439,7 +453,8 @@ def emg_comparison(informed, baseline) -> dict:
     ]
 
     def mean(key):
-        return float(np.nanmean([m[key] for m in muscles]))
+        values = [m[key] for m in muscles if m[key] is not None]
+        return float(np.mean(values)) if values else None
 
     def reserves(sol):
         rms = np.sqrt(np.mean(sol.reserves**2, axis=0))

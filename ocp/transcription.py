@@ -58,6 +58,10 @@ class Transcription:
     def state_times(self, t0: float, t1: float) -> np.ndarray:
         raise NotImplementedError
 
+    def point_counts(self) -> tuple[int, int]:
+        """(state points, control points), without building the grids."""
+        raise NotImplementedError
+
     def control_state_index(self) -> np.ndarray:
         """Index into the state grid of each control point."""
         raise NotImplementedError
@@ -151,6 +155,9 @@ class LegendreGaussRadau(Transcription):
         starts = t0 + h * np.arange(self.intervals)
         inner = (starts[:, None] + h * tau[None, 1:]).ravel()
         return np.concatenate([[t0], inner])
+
+    def point_counts(self) -> tuple[int, int]:
+        return self.intervals * self.degree + 1, self.intervals * self.degree
 
     def control_state_index(self) -> np.ndarray:
         return np.arange(1, self.intervals * self.degree + 1)
@@ -248,6 +255,9 @@ class Trapezoidal(Transcription):
 
     def state_times(self, t0: float, t1: float) -> np.ndarray:
         return np.linspace(t0, t1, self.intervals + 1)
+
+    def point_counts(self) -> tuple[int, int]:
+        return self.intervals + 1, self.intervals + 1
 
     def control_state_index(self) -> np.ndarray:
         return np.arange(self.intervals + 1)
