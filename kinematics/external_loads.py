@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
+from mrsolve.models.files import not_a_file
 
 from .filtering import NaturalSpline
 from .storage import Table, read_table
@@ -191,8 +192,8 @@ def identifier_columns(table: Table, identifier: str, datafile: str | None = Non
 
 def _loads_element(p: Path) -> ET.Element:
     """The ``<ExternalLoads>`` element of the xml `p`."""
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected an OpenSim ExternalLoads .xml)")
+    if problem := not_a_file(p, "an OpenSim ExternalLoads .xml"):
+        raise DataFileError(str(p), problem)
     try:
         root = ET.parse(p).getroot()
     except ET.ParseError as exc:

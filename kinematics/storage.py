@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.files import write_atomic
+from mrsolve.models.files import not_a_file, write_atomic
 
 __all__ = [
     "Table",
@@ -230,8 +230,8 @@ def read_table(path: str | os.PathLike[str]) -> Table:
             increase, or ``nRows`` / ``nColumns`` disagree with the content.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataFileError(str(p), "file not found (expected an OpenSim .mot or .sto file)")
+    if problem := not_a_file(p, "an OpenSim .mot or .sto file"):
+        raise DataFileError(str(p), problem)
     try:
         text = p.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.files import write_atomic
+from mrsolve.models.files import not_a_file, write_atomic
 from mrsolve.models.paths import cache_dir
 
 from .external_loads import loads_datafile
@@ -57,8 +57,8 @@ def window_key(motion: Motion, settings: dict, files: list[tuple[str | Path, str
     for f in (motion.model.source, motion.table.source):
         h.update(Path(f).read_bytes())
     for f, what in files:
-        if not Path(f).is_file():
-            raise DataFileError(str(f), f"file not found (expected {what})")
+        if problem := not_a_file(f, what):
+            raise DataFileError(str(f), problem)
         h.update(Path(f).read_bytes())
     return h.hexdigest()[:32]
 

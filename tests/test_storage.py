@@ -159,6 +159,8 @@ def test_bad_files_name_file_and_line(tmp_path: Path, text: str, pattern: str) -
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(DataFileError, match="file not found"):
         read_table(tmp_path / "nope.mot")
+    with pytest.raises(DataFileError, match="is a folder, not a file"):
+        read_table(tmp_path)
 
 
 @needs_data
