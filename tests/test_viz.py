@@ -232,7 +232,7 @@ def test_view_html_command(small, tmp_path, capsys):
 def test_view_live_no_wait(small, capsys):
     assert main(["view", str(small), "--no-wait"]) == 0
     out = capsys.readouterr().out
-    assert "open http://127.0.0.1:" in out
+    assert "built (--no-wait: the viewer at http://127.0.0.1:" in out
 
 
 @needs_data
@@ -240,7 +240,7 @@ def test_run_then_view(tmp_path, capsys):
     args = ["run", "--example", "gait10dof18musc", "--quiet", "--intervals", "20"]
     assert main([*args, "--out", str(tmp_path), "--view", "--no-wait"]) == 0
     out = capsys.readouterr().out
-    assert "results in" in out and "open http://127.0.0.1:" in out
+    assert "results in" in out and "the viewer at http://127.0.0.1:" in out
 
 
 # ---- wrap surfaces and wrapped muscles -----------------------------------------------------

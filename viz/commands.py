@@ -44,8 +44,10 @@ def show_folder(folder: Path, wait: bool, open_browser: bool = False, **options)
         f"scene of {folder}: {st['frames']} frames, {st['muscles']} muscles "
         f"({st['solved_muscles']} solved), built in {time.perf_counter() - started:.2f} s"
     )
-    print(f"open {vis.url()}")
-    if wait:
+    if not wait:
+        print(f"built (--no-wait: the viewer at {vis.url()} closes now; --html FILE keeps a page)")
+    else:
+        print(f"open {vis.url()}")
         print("serving until Ctrl-C")
         try:
             while True:
@@ -147,7 +149,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("folder", help="a solve's output folder")
     p.add_argument("--html", metavar="FILE.html", help="write a self-contained HTML page instead")
-    p.add_argument("--no-wait", action="store_true", help="print the URL and exit (no serving)")
+    p.add_argument(
+        "--no-wait", action="store_true", help="build the scene and exit (no serving; see --html)"
+    )
     p.add_argument("--open", action="store_true", help="open the viewer in a web browser")
     p.add_argument(
         "--frames", type=int, help="resample the window at N frames (default: the solve's times)"
