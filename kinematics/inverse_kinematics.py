@@ -68,7 +68,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from mrsolve.models.exceptions import DataFileError, ModelFileError
+from mrsolve.models.exceptions import DataFileError, ModelFileError, OptionError
 from mrsolve.models.functions import Function
 from mrsolve.models.model import Model
 from mrsolve.models.osim import read_osim
@@ -228,6 +228,10 @@ def inverse_kinematics(
             constraints to enforce.
         ModelFileError: Bad model file; a coupler whose dependent is locked.
     """
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.number)):
+        raise OptionError("tolerance", tolerance, "a number > 0 [m^2 per rad or m], e.g. 1e-10")
+    if not 0 < tolerance < math.inf:
+        raise OptionError("tolerance", tolerance, "a finite number > 0 [m^2 per rad or m]")
     model = model if isinstance(model, Model) else read_osim(model)
     markers = markers if isinstance(markers, MarkerTrajectories) else read_trc(markers)
     if setup is not None and not isinstance(setup, IKSetup):

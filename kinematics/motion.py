@@ -181,7 +181,8 @@ class Motion:
         is refused (DataFileError)."""
         times = self.table.times
         covers = f"{times[0]} s to {times[-1]} s"
-        for option, t in (("--t0", t0), ("--t1", t1)):
+        # The messages name the Python argument and the command-line option.
+        for option, t in (("t0 (--t0)", t0), ("t1 (--t1)", t1)):
             if t is not None and math.isnan(t):
                 raise DataFileError(
                     self.table.source,
@@ -191,7 +192,7 @@ class Motion:
         hi = times[-1] if t1 is None else t1
         tol = 1e-6
         if hi < lo:
-            raise DataFileError(self.table.source, f"--t1 {hi} s is before --t0 {lo} s")
+            raise DataFileError(self.table.source, f"t1 (--t1) {hi} s is before t0 (--t0) {lo} s")
         if lo < times[0] - tol or hi > times[-1] + tol:
             raise DataFileError(
                 self.table.source,
@@ -202,8 +203,9 @@ class Motion:
             before, after = times[times < lo][-1], times[times > hi][0]
             raise DataFileError(
                 self.table.source,
-                f"--t0 {lo} s to --t1 {hi} s holds no frame of the motion (the nearest are "
-                f"{before} s and {after} s; the motion covers {covers}); widen the time range",
+                f"t0 (--t0) {lo} s to t1 (--t1) {hi} s holds no frame of the motion (the "
+                f"nearest are {before} s and {after} s; the motion covers {covers}); widen the "
+                "time range",
             )
         return idx
 

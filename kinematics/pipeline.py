@@ -30,6 +30,15 @@ __all__ = [
 ]
 
 
+def _check_motion(function: str, motion) -> None:
+    """TypeError for a `motion` argument that is not a Motion."""
+    if not isinstance(motion, Motion):
+        raise TypeError(
+            f"{function}(motion, ...): expected a Motion, got {type(motion).__name__}; "
+            "load one with load_motion(model_path, motion_path)"
+        )
+
+
 def coordinate_splines(motion: Motion, cutoff_hz: float | None):
     """Splines of the model coordinates (all of them, model order) after
     OpenSim's ID preparation (pad, low-pass at `cutoff_hz`, natural quintic
@@ -86,6 +95,7 @@ def geometry_tables(
     coordinates' natural quintic spline (low-passed first at `cutoff_hz` [Hz]
     if given). Returns the geometry and the frame times [s].
     """
+    _check_motion("geometry_tables", motion)
     idx = motion.window(t0, t1)
     times = motion.table.times[idx]
     _, evaluate = coordinate_splines(motion, cutoff_hz)
@@ -113,6 +123,7 @@ def inverse_dynamics_table(
     computes them: coordinates low-passed at `cutoff_hz` [Hz] (None or < 0: no
     filter), velocities and accelerations from their quintic splines, the
     external loads of `loads_path` applied. Rows at OpenSim's frame times."""
+    _check_motion("inverse_dynamics_table", motion)
     motion.window(t0, t1)
     splines, evaluate = coordinate_splines(motion, cutoff_hz)
     times = splines.frame_times(
@@ -130,6 +141,7 @@ def inverse_dynamics_table(
 def body_tables(motion: Motion, t0=None, t1=None) -> tuple[Table, Table]:
     """Body origins [m] and rotation matrices (row-major) in ground, as tables
     with OpenSim's reference column names (``<body>_x``, ``<body>_R00``)."""
+    _check_motion("body_tables", motion)
     idx = motion.window(t0, t1)
     times = motion.table.times[idx]
     fk = body_kinematics(motion.skeleton, motion.q[idx], jacobians=False)

@@ -275,8 +275,12 @@ class MuscleParameters:
 
     @property
     def fiber_width(self) -> np.ndarray:
-        """Constant fiber 'height' l_M^0 sin(alpha_0) [m] of eq. 6, (n,)."""
-        return self.l_M0 * np.sin(self.alpha0)
+        """Constant fiber 'height' l_M^0 sin(alpha_0) [m] of eq. 6, (n,)
+        (read-only, as the parameters it is made of)."""
+        width = self.l_M0 * np.sin(self.alpha0)
+        if isinstance(width, np.ndarray):
+            width.setflags(write=False)
+        return width
 
     # OpenSim property names (in the same units), for readers who think in
     # them; max_contraction_velocity has other units (see v_Mmax).

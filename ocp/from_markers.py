@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -49,7 +50,7 @@ from mrsolve.models.osim_writer import write_osim
 from .output import FROM_MARKERS_SCHEMA, is_output_folder, solution_files
 from .problem import ProblemSpec, build_problem
 from .solution import Solution
-from .solver import SolverOptions, solve
+from .solver import SolverOptions, check_solve_arguments, solve
 
 __all__ = ["MarkerTrial", "FromMarkers", "run_from_markers"]
 
@@ -66,12 +67,12 @@ class MarkerTrial:
     Attributes:
         scale_setups: ScaleTool setups (.xml), applied in order, each to
             the model the previous one wrote (the first to its own generic
-            model, or `model`).
+            model, or `model`); one may be given as a string.
         markers: The trial's marker trajectories (.trc).
         ik_setup: The IK tool setup (.xml) giving marker weights and
             coordinate tasks (None: every marker weight 1).
         loads: ExternalLoads (.xml) for inverse dynamics.
-        coordinates: The coordinates the muscles balance.
+        coordinates: The coordinates the muscles balance (a string: one).
         t0, t1: The window of the muscle problem [s].
         model: The generic model (None: the first setup's).
         cutoff_hz: Low-pass cutoff of the coordinates for inverse dynamics
@@ -87,6 +88,18 @@ class MarkerTrial:
     t1: float | None = None
     model: str | None = None
     cutoff_hz: float | None = 6.0
+
+    def __post_init__(self) -> None:
+        # One setup, or one coordinate, may be given as one string (None:
+        # no scale setups, as ()).
+        if self.scale_setups is None:
+            object.__setattr__(self, "scale_setups", ())
+        for name in ("scale_setups", "coordinates"):
+            value = getattr(self, name)
+            if isinstance(value, (str, os.PathLike)):
+                object.__setattr__(self, name, (value,))
+            elif value is not None:
+                object.__setattr__(self, name, tuple(value))
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,7 +134,7 @@ def run_from_markers(
     final = out.resolve()
     stages: list[dict] = []
     started = time.perf_counter()
-    problem_spec, markers, ik_setup = _check_trial(trial, final, spec)
+    problem_spec, markers, ik_setup = _check_trial(trial, final, spec, solve_options, options)
     with _work_folder(out) as work:
 
         def stage(name: str, begun: float, **found) -> None:
@@ -224,13 +237,27 @@ def run_from_markers(
 
 
 def _check_trial(
-    trial: MarkerTrial, final: Path, spec: dict | None
+    trial: MarkerTrial,
+    final: Path,
+    spec: dict | None,
+    solve_options: dict | None = None,
+    options: SolverOptions | None = None,
 ) -> tuple[ProblemSpec, MarkerTrajectories, IKSetup | None]:
     """Refuse, before the first stage runs, what a later one would: the
     problem's options (its spec, with the paths it will have in the final
-    folder), a window outside the motion inverse kinematics will give,
+    folder), the solve's (as :func:`~mrsolve.ocp.solver.solve` checks
+    them), a window outside the motion inverse kinematics will give,
     coordinates or muscles the generic model lacks (scaling keeps the
     names). Returns the spec, the trial's markers and its IK setup."""
+    if not isinstance(trial, MarkerTrial):
+        raise TypeError(
+            f"run_from_markers(trial): expected a MarkerTrial, got {type(trial).__name__}"
+        )
+    if options is not None and not isinstance(options, SolverOptions):
+        raise TypeError(
+            f"run_from_markers(options=...): expected a SolverOptions, got {type(options).__name__}"
+        )
+    check_solve_arguments(solve_options or {})
     scaled = final / "scale" / "model_scaled.osim" if trial.scale_setups else trial.model
     problem_spec = ProblemSpec(
         model=str(scaled),

@@ -35,6 +35,7 @@ import json
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -281,12 +282,63 @@ def check_output_folder(folder: str | Path) -> Path:
     return out
 
 
+def _json_ready(key: str, value):
+    """`value` of summary entry `key` with NumPy scalars and arrays as
+    Python numbers and lists; OptionError naming `key` for what JSON cannot
+    hold."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {
+            k.item() if isinstance(k, np.generic) else k: _json_ready(f"{key}.{k}", v)
+            for k, v in value.items()
+        }
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(key, v) for v in value]
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    raise OptionError(
+        f"extra[{key!r}]", type(value).__name__, "numbers, strings, lists and dicts (JSON)"
+    )
+
+
+def _extra_entries(summary: dict, extra: Mapping | None) -> dict:
+    """`extra` as JSON-ready summary entries; keys of the summary's own are
+    refused (OptionError): they would replace what the solve recorded."""
+    if extra is None:
+        return {}
+    if not isinstance(extra, Mapping):
+        raise TypeError(f"extra: expected a dict of summary entries, got {type(extra).__name__}")
+    taken = sorted(str(k) for k in extra if k in summary or k == "diagnosis")
+    if taken:
+        raise OptionError(
+            "extra",
+            ", ".join(taken),
+            "keys other than the summary's own (they would replace what the solve recorded)",
+        )
+    return {k: _json_ready(str(k), v) for k, v in extra.items()}
+
+
 def solution_files(folder: Path, sol: Solution, extra: dict | None = None) -> dict[str, str]:
     """The files (name -> text) of a solution's folder: its tables and
-    ``summary.json`` (with `extra` entries); a solve that did not converge
-    has its iterate under ``failed_iterate/`` and its diagnosis in the
-    summary."""
-    summary = {**solution_summary(sol), **(extra or {})}
+    ``summary.json`` (with `extra` entries, NumPy values as numbers and
+    lists; none may have the name of one of the summary's own); a solve
+    that did not converge has its iterate under ``failed_iterate/`` and its
+    diagnosis in the summary."""
+    if not isinstance(sol, Solution):
+        hint = (
+            "; write a static optimization with write_static(folder, so, problem)"
+            if type(sol).__name__ == "StaticSolution"
+            else ""
+        )
+        raise TypeError(
+            f"write_solution(folder, sol): expected a Solution (from solve()), got "
+            f"{type(sol).__name__}{hint}"
+        )
+    summary = solution_summary(sol)
+    summary |= _extra_entries(summary, extra)
     tables = solution_tables(sol)
     if not sol.converged:
         summary["diagnosis"] = sol.diagnosis.to_json()
@@ -299,6 +351,16 @@ def solution_files(folder: Path, sol: Solution, extra: dict | None = None) -> di
     return files
 
 
+def _folder(function: str, folder) -> Path:
+    """`folder` as a Path; TypeError for anything but a path."""
+    if not isinstance(folder, (str, PathLike)):
+        raise TypeError(
+            f"{function}(folder, ...): folder: expected a folder path (str or pathlib.Path), "
+            f"got {type(folder).__name__}"
+        )
+    return Path(folder)
+
+
 def write_solution(
     folder: str | Path,
     sol: Solution,
@@ -308,7 +370,7 @@ def write_solution(
     """Write a solution (:func:`solution_files`) as the whole content of
     `folder`, with other solutions (e.g. the same problem without its EMG)
     in `subfolders` (name -> solution)."""
-    out = Path(folder)
+    out = _folder("write_solution", folder)
     files = solution_files(out, sol, extra)
     for name, other in (subfolders or {}).items():
         for key, text in solution_files(out / name, other).items():
@@ -322,7 +384,18 @@ def write_static(
     """Write a static optimization's tables and ``summary.json`` as the
     whole content of `folder`; one that did not converge has its iterate
     under ``failed_iterate/``, as a failed solve."""
-    out = Path(folder)
+    from .static_optimization import StaticSolution
+
+    out = _folder("write_static", folder)
+    for name, value, kind, what in (
+        ("so", so, StaticSolution, "a StaticSolution (from static_optimization())"),
+        ("problem", problem, MuscleRedundancyProblem, "the MuscleRedundancyProblem solved"),
+    ):
+        if not isinstance(value, kind):
+            raise TypeError(
+                f"write_static(folder, so, problem): {name}: expected {what}, got "
+                f"{type(value).__name__}"
+            )
     tables = static_tables(so)
     if not so.converged:
         tables = {f"{FAILED_ITERATE}/{name}": t for name, t in tables.items()}

@@ -13,6 +13,7 @@ their parameters.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
 from pathlib import Path
@@ -22,7 +23,7 @@ from mrsolve.kinematics.cubic_spline import cubic_spline
 from mrsolve.kinematics.filtering import cutoff_frequency
 from mrsolve.kinematics.motion import Motion, load_motion
 from mrsolve.kinematics.window_cache import cached_window_data
-from mrsolve.models.exceptions import MrsolveError, OptionError
+from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 from mrsolve.muscles import MuscleParameters
 from mrsolve.muscles.curves import CURVE_SETS
 
@@ -50,6 +51,50 @@ def _pair(name: str, value) -> tuple[float, float]:
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
         raise OptionError(name, value, "finite (min, max) with min <= max")
     return lo, hi
+
+
+def _file(name: str, value, *, required: bool = True) -> str | None:
+    """`value`, a file path, made absolute against the working folder (a
+    spec records its files wherever it is used later); None or "" for an
+    optional file is None. Anything but a path is refused (TypeError)."""
+    if not required and (value is None or (isinstance(value, str) and not value)):
+        return None
+    if not isinstance(value, (str, os.PathLike)) or value == "":
+        hint = {
+            "Model": "; pass the path it was read from (model.source), or the loaded motion "
+            "as build_problem(spec, motion)",
+            "Motion": "; pass its files' paths and the motion as build_problem(spec, motion)",
+        }.get(type(value).__name__, "")
+        raise TypeError(
+            f"ProblemSpec {name}: expected a file path (str or pathlib.Path), "
+            f"got {'an empty string' if isinstance(value, str) else type(value).__name__}{hint}"
+        )
+    path = os.fspath(value)
+    return path if os.path.isabs(path) else str(Path.cwd() / path)
+
+
+def _number(name: str, value, kind: type = float, *, optional: bool = False):
+    """`value` as a Python float (or int), NumPy scalars included, so that
+    the spec is JSON-ready; None passes when `optional`. A value that is no
+    number is refused (OptionError)."""
+    if value is None and optional:
+        return None
+    try:
+        number = kind(value)
+    except (TypeError, ValueError):
+        raise OptionError(name, value, "a number") from None
+    if isinstance(value, (str, bytes)) or (kind is int and number != value):
+        raise OptionError(name, value, "an integer" if kind is int else "a number")
+    return number
+
+
+def _names(option: str, value) -> tuple[str, ...]:
+    """Names given as one string (one name) or a sequence of strings."""
+    names = (value,) if isinstance(value, str) else tuple(value)
+    for name in names:
+        if not isinstance(name, str):
+            raise OptionError(option, value, "a name or a sequence of names (strings)")
+    return names
 
 
 def _refuse_repeats(option: str, names) -> None:
@@ -104,17 +149,22 @@ class Bounds:
 class ProblemSpec:
     """A problem in files and settings.
 
+    File paths are made absolute against the working folder when the spec
+    is made (the spec means the same files wherever it is used later), and
+    numbers (NumPy ones included) become Python floats and ints.
+
     Attributes:
         model: The OpenSim model (.osim).
         motion: Its motion (.mot/.sto, inverse kinematics).
         coordinates: Coordinates whose generalized forces the muscles
-            produce.
+            produce (a string: one name).
         t0, t1: Reported window [s] (None: the motion's first or last frame).
         loads: ExternalLoads `.xml` for inverse dynamics; or
         id_file: an inverse dynamics `.sto` to use instead (neither:
             inverse dynamics without external loads).
-        muscles: Muscle names (None: every muscle whose moment arm about a
-            chosen coordinate exceeds 0.1 mm somewhere in the window).
+        muscles: Muscle names (a string: one name; None: every muscle whose
+            moment arm about a chosen coordinate exceeds 0.1 mm somewhere in
+            the window).
         pad_frames: The solved window extends the reported one by this many
             motion frames at each end (the paper's 5), fewer where the motion
             ends.
@@ -180,58 +230,85 @@ class ProblemSpec:
     estimate: tuple[ParameterGroup, ...] = ()
 
     def __post_init__(self) -> None:
-        def path(value):
-            return None if value in (None, "") else str(value)
+        def put(name, value):
+            object.__setattr__(self, name, value)
 
-        object.__setattr__(self, "model", str(self.model))
-        object.__setattr__(self, "motion", str(self.motion))
-        object.__setattr__(self, "loads", path(self.loads))
-        object.__setattr__(self, "id_file", path(self.id_file))
-        coords = (self.coordinates,) if isinstance(self.coordinates, str) else self.coordinates
-        object.__setattr__(self, "coordinates", tuple(coords))
+        put("model", _file("model", self.model))
+        put("motion", _file("motion", self.motion))
+        put("loads", _file("loads", self.loads, required=False))
+        put("id_file", _file("id_file", self.id_file, required=False))
+        put("coordinates", _names("coordinates", self.coordinates))
         if not self.coordinates:
             raise OptionError("coordinates", self.coordinates, "at least one coordinate")
         _refuse_repeats("coordinates", self.coordinates)
         if self.muscles is not None:
-            object.__setattr__(self, "muscles", tuple(self.muscles) or None)
+            put("muscles", _names("muscles", self.muscles) or None)
             _refuse_repeats("muscles", self.muscles or ())
+        for name in ("t0", "t1", "tau_a", "tau_d", "kT"):
+            put(name, _number(name, getattr(self, name), optional=True))
+        put("cutoff_hz", _number("cutoff", self.cutoff_hz, optional=True))
+        put("pad_frames", _number("pad", self.pad_frames, int))
+        for name in (
+            "weight",
+            "max_reserve",
+            "tendon_force_scale",
+            "fiber_damping",
+            "effort_weight",
+            "activation_weight",
+        ):
+            put(name, _number(name, getattr(self, name)))
+        put("ignore_unsupported", bool(self.ignore_unsupported))
+        put("averaged_cost", bool(self.averaged_cost))
         if self.loads and self.id_file:
             raise OptionError("loads", self.loads, "loads or an inverse dynamics file, not both")
         for name in ("t0", "t1"):
             v = getattr(self, name)
-            if v is not None and not math.isfinite(float(v)):
+            if v is not None and not math.isfinite(v):
                 raise OptionError(name, v, "a finite time [s]")
         if self.t0 is not None and self.t1 is not None and not self.t1 > self.t0:
             raise OptionError("t1", self.t1, f"a time after t0 = {self.t0} s")
-        if int(self.pad_frames) != self.pad_frames or self.pad_frames < 0:
+        if self.pad_frames < 0:
             raise OptionError("pad", self.pad_frames, "a number of frames >= 0")
-        if self.cutoff_hz is not None and not math.isfinite(float(self.cutoff_hz)):
+        if self.cutoff_hz is not None and not math.isfinite(self.cutoff_hz):
             raise OptionError(
                 "cutoff", self.cutoff_hz, "a finite cutoff > 0 Hz, or a negative value for none"
             )
-        object.__setattr__(self, "cutoff_hz", cutoff_frequency(self.cutoff_hz))
+        put("cutoff_hz", cutoff_frequency(self.cutoff_hz))
         if self.curves not in CURVE_SETS:
             raise OptionError("curves", self.curves, " or ".join(CURVE_SETS))
         if not isinstance(self.bounds, Bounds):
-            object.__setattr__(self, "bounds", Bounds(**dict(self.bounds)))
+            put("bounds", Bounds(**dict(self.bounds)))
         for name in ("weight", "max_reserve", "tendon_force_scale", "effort_weight"):
-            if not 0 < float(getattr(self, name)) < math.inf:
+            if not 0 < getattr(self, name) < math.inf:
                 raise OptionError(name, getattr(self, name), "a finite number > 0")
         for name in ("tau_a", "tau_d", "kT"):
             v = getattr(self, name)
-            if v is not None and not 0 < float(v) < math.inf:
+            if v is not None and not 0 < v < math.inf:
                 raise OptionError(name, v, "a finite number > 0 (or none for the default)")
         for name in ("fiber_damping", "activation_weight"):
-            if not 0 <= float(getattr(self, name)) < math.inf:
+            if not 0 <= getattr(self, name) < math.inf:
                 raise OptionError(name, getattr(self, name), "a finite number >= 0")
         if self.rigid_tendons not in ("model", "all", "none"):
             raise OptionError("rigid_tendons", self.rigid_tendons, "model, all or none")
         if isinstance(self.emg, dict):
-            object.__setattr__(self, "emg", EMGSpec.from_dict(self.emg))
-        if isinstance(self.fiber_lengths, (str, Path)):
-            object.__setattr__(self, "fiber_lengths", FiberLengthSpec(str(self.fiber_lengths)))
+            put("emg", EMGSpec.from_dict(self.emg))
+        if self.emg is not None:
+            if not isinstance(self.emg, EMGSpec):
+                what = type(self.emg).__name__
+                raise TypeError(f"ProblemSpec emg: expected an EMGSpec or its dict, got {what}")
+            put("emg", replace(self.emg, file=_file("emg", self.emg.file)))
+        if isinstance(self.fiber_lengths, (str, os.PathLike)):
+            put("fiber_lengths", FiberLengthSpec(os.fspath(self.fiber_lengths)))
         elif isinstance(self.fiber_lengths, dict):
-            object.__setattr__(self, "fiber_lengths", FiberLengthSpec(**self.fiber_lengths))
+            put("fiber_lengths", FiberLengthSpec(**self.fiber_lengths))
+        if self.fiber_lengths is not None:
+            if not isinstance(self.fiber_lengths, FiberLengthSpec):
+                raise TypeError(
+                    "ProblemSpec fiber_lengths: expected a FiberLengthSpec, its dict or a file "
+                    f"path, got {type(self.fiber_lengths).__name__}"
+                )
+            file = _file("fiber_lengths", self.fiber_lengths.file)
+            put("fiber_lengths", replace(self.fiber_lengths, file=file))
         groups = (
             (self.estimate,) if isinstance(self.estimate, (ParameterGroup, dict)) else self.estimate
         )
@@ -438,16 +515,45 @@ class MuscleRedundancyProblem:
         )
 
 
+def _check_motion_of(spec: ProblemSpec, motion) -> None:
+    """Refuse a loaded `motion` that is not of `spec`'s model and motion
+    files (compared as resolved paths; a model or table made in memory,
+    without a file, cannot be compared and passes)."""
+    if not isinstance(motion, Motion):
+        raise TypeError(
+            f"build_problem(spec, motion): expected a Motion, got {type(motion).__name__}; "
+            "load one with mrsolve.kinematics.pipeline.load_motion(spec.model, spec.motion)"
+        )
+    for name, source, path in (
+        ("model", motion.model.source, spec.model),
+        ("motion", motion.table.source, spec.motion),
+    ):
+        if source and Path(source).resolve() != Path(path).resolve():
+            raise DataFileError(
+                source,
+                f"is the {name} file of the motion given to build_problem, not the spec's "
+                f"{name} ({path}); pass load_motion(spec.model, spec.motion), or no motion",
+            )
+
+
 def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedundancyProblem:
     """The problem `spec` declares.
 
     Args:
         spec: The problem's files and settings.
         motion: `spec`'s model and motion, when already loaded
-            (:func:`mrsolve.kinematics.pipeline.load_motion`).
+            (:func:`mrsolve.kinematics.pipeline.load_motion`); one of other
+            files is refused (DataFileError).
     """
+    if not isinstance(spec, ProblemSpec):
+        raise TypeError(
+            f"build_problem(spec): expected a ProblemSpec, got {type(spec).__name__}; build one "
+            "with ProblemSpec(model=..., motion=..., coordinates=...)"
+        )
     if motion is None:
         motion = load_motion(spec.model, spec.motion, ignore_unsupported=spec.ignore_unsupported)
+    else:
+        _check_motion_of(spec, motion)
     window = cached_window_data(
         motion,
         spec.coordinates,

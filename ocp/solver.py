@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import inspect
 import signal
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -41,6 +42,7 @@ __all__ = [
     "SolverOptions",
     "Solver",
     "solve",
+    "check_solve_arguments",
     "nlpsol_options",
     "objective_scale",
     "start_violation",
@@ -71,6 +73,47 @@ def linear_solver_available(name: str) -> bool:
     except RuntimeError:
         return False
     return bool(probe.stats().get("success"))
+
+
+def _check_ipopt_option(name, value) -> None:
+    """Refuse (OptionError) an IPOPT option this IPOPT does not know, or a
+    value it does not take: IPOPT checks its options only when a solver is
+    built, after the problem has been transcribed."""
+    if not isinstance(name, str):
+        raise OptionError("extra", name, "IPOPT option names (strings)")
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise OptionError(f"extra[{name!r}]", value, "a number or a string, as IPOPT takes")
+    problem = _ipopt_option_problem(name, value)
+    if problem == "name":
+        raise OptionError(
+            "extra",
+            name,
+            "the names of IPOPT options (https://coin-or.github.io/Ipopt/OPTIONS.html)",
+        )
+    if problem:
+        raise OptionError(f"extra[{name!r}]", value, f"a value IPOPT takes for {name} ({problem})")
+
+
+@functools.cache
+def _ipopt_option_problem(name: str, value: str | int | float) -> str:
+    """What IPOPT finds wrong with option `name` = `value` (``name``: no such
+    option; "": nothing), found by building a one-variable solver with it."""
+    x = ca.MX.sym("x")
+    try:
+        ca.nlpsol(
+            "option_probe",
+            "ipopt",
+            {"x": x, "f": x**2},
+            {"ipopt": {"print_level": 0, "sb": "yes", name: value}, "print_time": False},
+        )
+    except RuntimeError as e:
+        message = str(e)
+        if "No such IPOPT option" in message:
+            return "name"
+        if "type mismatch" in message:
+            return "a value of another type: see IPOPT's options"
+        return "IPOPT's message is printed above; see IPOPT's options"
+    return ""
 
 
 @dataclass(frozen=True)
@@ -118,7 +161,8 @@ class SolverOptions:
         progress: Called after every IPOPT iteration with (iteration,
             objective [s], largest constraint violation), e.g. to show
             progress when IPOPT's own output is off (None: not called).
-        extra: More IPOPT options by name.
+        extra: More IPOPT options by name (checked by IPOPT when the
+            options are made: OptionError for a name or value it refuses).
     """
 
     tolerance: float = 1e-6
@@ -150,6 +194,13 @@ class SolverOptions:
             raise OptionError("threads", self.threads, "an integer >= 1")
         if self.infeasible not in MODES:
             raise OptionError("infeasible", self.infeasible, " or ".join(MODES))
+        if not isinstance(self.extra, Mapping):
+            raise TypeError(
+                f"SolverOptions extra: expected a dict of IPOPT options, got "
+                f"{type(self.extra).__name__}"
+            )
+        for name, value in self.extra.items():
+            _check_ipopt_option(name, value)
         if not linear_solver_available(self.linear_solver):
             usable = [s for s in ("mumps", "spral", "ma27", "ma57") if linear_solver_available(s)]
             raise OptionError(
@@ -409,6 +460,7 @@ class Solver:
         """Solve from `w0` (bounds default to the NLP's; `multipliers`: a
         solution of the same NLP whose multipliers start a warm start)."""
         t = self.transcribed
+        _check_start(t, w0, "w0")
         kw = {"x0": w0, "lbg": t.lbg, "ubg": t.ubg}
         kw["lbx"] = t.lbx if lbx is None else lbx
         kw["ubx"] = t.ubx if ubx is None else ubx
@@ -439,6 +491,77 @@ def _transcription(transcription: str | Transcription, intervals: int, degree: i
     return make(transcription, intervals, degree)
 
 
+def _brief(value) -> str:
+    """`value` for a message: a long sequence by its type and length."""
+    text = repr(value)
+    if len(text) <= 60:
+        return text
+    size = f" of {len(value)} values" if hasattr(value, "__len__") else ""
+    return f"a {type(value).__name__}{size}"
+
+
+def _settings(
+    formulation: int | Formulation,
+    transcription: str | Transcription,
+    intervals: int,
+    degree: int,
+    guess: str | np.ndarray,
+) -> tuple[Formulation, Transcription]:
+    """The formulation and transcription :func:`solve` is given, and its
+    guess checked (an NLP vector's length is checked once transcribed);
+    OptionError for a value none of them takes."""
+    form = (
+        formulation if isinstance(formulation, Formulation) else formulation_by_number(formulation)
+    )
+    tr = _transcription(transcription, intervals, degree)
+    if isinstance(guess, str):
+        if guess not in GUESSES:
+            raise OptionError("guess", guess, " or ".join(GUESSES))
+    elif not isinstance(guess, np.ndarray):
+        raise OptionError(
+            "guess",
+            _brief(guess),
+            f"{', '.join(GUESSES)} or an NLP vector (a NumPy array, e.g. a solution's w)",
+        )
+    return form, tr
+
+
+#: :func:`solve`'s keyword arguments that :func:`check_solve_arguments` takes.
+SOLVE_ARGUMENTS = ("formulation", "transcription", "intervals", "degree", "guess")
+
+
+def check_solve_arguments(arguments: Mapping) -> None:
+    """Refuse (OptionError), before any work, keyword arguments for
+    :func:`solve` that it would refuse: an unknown keyword, or a value
+    ``formulation``, ``transcription``, ``intervals``, ``degree`` or
+    ``guess`` cannot take (``fixed_initial_state`` is checked by solve)."""
+    if not isinstance(arguments, Mapping):
+        raise TypeError(
+            f"solve options: expected a dict of solve()'s keyword arguments, got "
+            f"{type(arguments).__name__}"
+        )
+    parameters = inspect.signature(solve).parameters
+    # The problem and the options are given apart from these.
+    accepted = [name for name in parameters if name not in ("problem", "options")]
+    for key in arguments:
+        if key not in accepted:
+            raise OptionError(
+                "solve option", key, f"one of solve()'s keywords: {', '.join(accepted)}"
+            )
+    _settings(**{k: arguments.get(k, parameters[k].default) for k in SOLVE_ARGUMENTS})
+
+
+def _check_start(t: Transcribed, w0: np.ndarray, option: str = "guess") -> None:
+    """Refuse (OptionError naming `option`) a start vector that is not one
+    of `t`'s NLP."""
+    if np.shape(w0) != (t.n_w,):
+        raise OptionError(
+            option,
+            f"an array of shape {np.shape(w0)}",
+            f"an NLP vector of this problem, formulation and mesh: shape ({t.n_w},)",
+        )
+
+
 def solve(
     problem: MuscleRedundancyProblem,
     *,
@@ -453,23 +576,33 @@ def solve(
     """Solve the problem by direct collocation.
 
     Args:
-        problem: The declared problem.
+        problem: The declared problem (:func:`~mrsolve.ocp.problem.build_problem`).
         formulation: 1 to 4 (the paper's; 3 is the fastest robust one).
         transcription: ``lgr`` or ``trapezoidal``, or a Transcription.
         intervals: Number of mesh intervals (paper: 100).
         degree: Collocation degree for ``lgr`` (paper: 3).
-        guess: ``arbitrary``, ``hot``, or an NLP vector (warm start).
-        options: IPOPT settings.
+        guess: ``arbitrary`` (the paper's guess, fiber lengths clipped to
+            the tendon force bounds), ``paper`` (the paper's guess as
+            printed), ``hot`` (from static optimization)
+            (:mod:`mrsolve.ocp.guess`), or an NLP vector of this problem,
+            formulation and mesh (warm start, e.g. a solution's ``w``).
+        options: IPOPT settings (a :class:`SolverOptions`).
         fixed_initial_state: Fix the states at the initial time to these
             values (nx,) (used by the costate check).
     """
-    options = options or SolverOptions()
-    form = (
-        formulation if isinstance(formulation, Formulation) else formulation_by_number(formulation)
-    )
-    tr = _transcription(transcription, intervals, degree)
-    if isinstance(guess, str) and guess not in GUESSES:
-        raise OptionError("guess", guess, " or ".join(GUESSES))
+    if not isinstance(problem, MuscleRedundancyProblem):
+        raise TypeError(
+            f"solve(problem): expected a MuscleRedundancyProblem, got {type(problem).__name__}; "
+            "build one with build_problem(spec)"
+        )
+    if options is None:
+        options = SolverOptions()
+    elif not isinstance(options, SolverOptions):
+        raise TypeError(
+            f"solve(options=...): expected a SolverOptions, got {type(options).__name__}; "
+            "pass SolverOptions(verbose=False, ...)"
+        )
+    form, tr = _settings(formulation, transcription, intervals, degree, guess)
     started = time.perf_counter()
     problem, feasibility = prepare(problem, form, options.infeasible)
     for f in feasibility.findings:
@@ -478,6 +611,7 @@ def solve(
     t = transcribe(problem, form, tr, free_start=fixed_initial_state is None)
     name = guess if isinstance(guess, str) else "warm start"
     w0 = guess if isinstance(guess, np.ndarray) else initial_guess(t, guess)
+    _check_start(t, w0)
     lbx, ubx = t.lbx.copy(), t.ubx.copy()
     if fixed_initial_state is not None:
         initial = t.layout.states_slice.start + np.arange(t.layout.nx)

@@ -25,9 +25,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import equilibrium
 
-from .problem import MuscleRedundancyProblem
+from .problem import MuscleRedundancyProblem, _pair
 from .solution import SUCCESS
 
 __all__ = ["StaticSolution", "static_optimization"]
@@ -66,6 +67,38 @@ class StaticSolution:
         return self.status in SUCCESS
 
 
+#: How far outside the problem's data a time may lie [s] (rounding of times
+#: computed from the window; beyond it the splines would extrapolate).
+TIME_TOLERANCE = 1e-9
+
+
+def _times(problem: MuscleRedundancyProblem, times) -> np.ndarray:
+    """`times` [s] as an (n,) array (a scalar is one time) within the
+    problem's data; anything else is refused (OptionError)."""
+    try:
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+    except (TypeError, ValueError):
+        raise OptionError("times", times, "times [s]: a number or a 1-D array of numbers") from None
+    first, last = float(problem.data.times[0]), float(problem.data.times[-1])
+    if t.ndim != 1 or t.size == 0:
+        raise OptionError(
+            "times",
+            f"an array of shape {t.shape}",
+            "a number or a non-empty 1-D array of times [s]",
+        )
+    if not np.isfinite(t).all():
+        raise OptionError("times", float(t[~np.isfinite(t)][0]), "finite times [s]")
+    outside = t[(t < first - TIME_TOLERANCE) | (t > last + TIME_TOLERANCE)]
+    if outside.size:
+        raise OptionError(
+            "times",
+            float(outside[0]),
+            f"times within the problem's data, {first:g} s to {last:g} s (the data of its "
+            "solved window; beyond it the geometry and torques would be extrapolated)",
+        )
+    return t
+
+
 def static_optimization(
     problem: MuscleRedundancyProblem,
     times: np.ndarray | None = None,
@@ -75,8 +108,10 @@ def static_optimization(
     tendon_force_bounds: tuple[float, float] | None = None,
     verbose: bool = False,
 ) -> StaticSolution:
-    """Solve static optimization at `times` [s] (default: the problem's data
-    frames). Activation bounds default to the problem's.
+    """Solve static optimization at `times` [s] (a number is one time;
+    default: the problem's data frames), within the problem's data (times
+    outside it are refused, OptionError). Activation bounds default to the
+    problem's.
 
     Args:
         tendon_length: (n, M) normalized length lT~ [-] of the rigid tendons
@@ -85,13 +120,24 @@ def static_optimization(
         tendon_force_bounds: (min, max) normalized tendon force F_T / F_M^0
             [-] (default: none).
     """
-    data = problem.data if times is None else problem.data.sample(times)
+    if not isinstance(problem, MuscleRedundancyProblem):
+        raise TypeError(
+            f"static_optimization(problem): expected a MuscleRedundancyProblem, got "
+            f"{type(problem).__name__}; build one with build_problem(spec)"
+        )
+    data = problem.data if times is None else problem.data.sample(_times(problem, times))
     t = data.times
     n, m, k = t.size, problem.n_muscles, problem.n_coordinates
     params = problem.muscles
     lmt, vmt = data.length, data.velocity
     if tendon_length is not None:
-        lt = np.broadcast_to(np.asarray(tendon_length, dtype=float), (n, m))
+        try:
+            lt = np.broadcast_to(np.asarray(tendon_length, dtype=float), (n, m))
+        except ValueError:
+            shape = np.shape(tendon_length)
+            raise OptionError(
+                "tendon_length", f"an array of shape {shape}", f"shape ({n}, {m}) (times, muscles)"
+            ) from None
         lmt = lmt - params.l_Ts * (lt - 1.0)  # fiber along the tendon as for l_T = l_Ts
         if n > 1:
             vmt = vmt - params.l_Ts * np.gradient(lt, t, axis=0)
@@ -100,13 +146,18 @@ def static_optimization(
     slack = equilibrium.slack_tendon(params, lmt)
     active = np.where(slack, 0.0, np.asarray(active))  # (n, M) [N]
     passive = np.where(slack, 0.0, np.asarray(passive))
-    lo, hi = activation_bounds or problem.bounds.activation
+    if activation_bounds is None:
+        lo, hi = problem.bounds.activation
+    else:
+        lo, hi = _pair("activation_bounds", activation_bounds)
+        if lo < 0 or hi > 1:
+            raise OptionError("activation_bounds", (lo, hi), "bounds within [0, 1]")
     a_lo, a_hi = np.full((n, m), float(lo)), np.full((n, m), float(hi))
     if tendon_force_bounds is not None:
         # F_T = a active + passive in [f_min, f_max] F_M0, with active > 0.
         ok = active > 1e-9 * params.F_M0
         safe = np.where(ok, active, 1.0)
-        f_lo, f_hi = (b * params.F_M0 for b in tendon_force_bounds)
+        f_lo, f_hi = (b * params.F_M0 for b in _pair("tendon_force_bounds", tendon_force_bounds))
         a_lo = np.where(ok, np.maximum(a_lo, (f_lo - passive) / safe), a_lo)
         a_hi = np.where(ok, np.minimum(a_hi, (f_hi - passive) / safe), a_hi)
         a_lo = np.minimum(a_lo, a_hi)

@@ -405,7 +405,7 @@ def test_nan_in_motion(capsys, case: Case) -> None:
     [
         (("--t0", "1", "--t1", "4.5"), ("4.5 s", "covers 0.0 s to 2.5 s")),
         (("--t0", "-0.5"), ("-0.5 s", "covers 0.0 s to 2.5 s")),
-        (("--t0", "2", "--t1", "1"), ("--t1 1.0 s is before --t0 2.0 s",)),
+        (("--t0", "2", "--t1", "1"), ("t1 (--t1) 1.0 s is before t0 (--t0) 2.0 s",)),
     ],
     ids=["after", "before", "reversed"],
 )

@@ -22,19 +22,10 @@ import numpy as np
 import pytest
 from mrsolve.kinematics.storage import Table, sto_text
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.paths import data_dir
 from mrsolve.viz.cli import main
 from scale_data import write_parts_setup, write_parts_trial
+from shared_data import DATA
 
-
-def _data() -> Path:
-    try:
-        return data_dir()
-    except DataFileError:
-        return Path("/nonexistent")
-
-
-DATA = _data()
 GAIT = DATA / "gait10dof18musc"
 MODEL, IK = GAIT / "subject01.osim", GAIT / "subject01_walk_IK.mot"
 LOADS = GAIT / "subject01_walk_grf.xml"

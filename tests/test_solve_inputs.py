@@ -31,19 +31,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mrsolve.kinematics.storage import Table, read_table, sto_text
-from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.paths import data_dir
 from mrsolve.viz.cli import main
+from shared_data import DATA
 
-
-def _data() -> Path:
-    try:
-        return data_dir()
-    except DataFileError:
-        return Path("/nonexistent")
-
-
-DATA = _data()
 GAIT = DATA / "gait10dof18musc"
 EMG = DATA / "emg_walking"
 US = DATA / "us_tracking"

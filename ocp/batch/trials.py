@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 from mrsolve.models.commandline import add_flags
 from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 
@@ -163,6 +164,8 @@ def _argv(trial: str, key: str, value, action: argparse.Action) -> list[str]:
     def refuse(what: str):
         return TrialError(trial, f"{key} = {value!r}: expected {what}")
 
+    if isinstance(value, np.generic):  # a NumPy number of trials made in code
+        value = value.item()
     if action.nargs == 0:  # --whole, --ignore-unsupported
         if not isinstance(value, bool):
             raise refuse("true or false")
