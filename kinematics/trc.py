@@ -17,7 +17,8 @@ missing at the end of a row count as blank). Zeros are kept as zeros (some
 exporters write 0 for a missing marker; this reader cannot tell). An empty
 line ends the data. The second label of line 4 may be ``Time`` or anything
 else (``TRC_gait.trc`` says ``Times``, which OpenSim refuses). Positions
-are converted to [m] from ``Units`` (``mm``, ``cm``, ``m``).
+are converted to [m] from ``Units`` (``mm``, ``cm``, ``m``, or spelt out
+as OpenSim also reads them: ``millimeters``, ...).
 """
 
 from __future__ import annotations
@@ -33,8 +34,18 @@ from mrsolve.models.files import not_a_file
 
 __all__ = ["MarkerTrajectories", "read_trc"]
 
-#: Length of one unit of the Units header, in [m].
-_UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "dm": 1e-1, "m": 1.0}
+#: Length of one unit of the Units header, in [m]: OpenSim's spellings
+#: (``Units.cpp``: mm, millimeters, cm, centimeters, m, meters, in lower or
+#: upper case), and dm.
+_UNIT_TO_M = {
+    "mm": 1e-3,
+    "millimeters": 1e-3,
+    "cm": 1e-2,
+    "centimeters": 1e-2,
+    "dm": 1e-1,
+    "m": 1.0,
+    "meters": 1.0,
+}
 
 #: Farthest a marker coordinate may be from the origin [m]: a larger (or
 #: infinite) value is an export fault, not a position in a laboratory.
@@ -84,6 +95,14 @@ class MarkerTrajectories:
             raise DataFileError(
                 self.source, f"no marker '{name}'; the markers are: {', '.join(self.names)}"
             ) from None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _cells(line: str) -> list[str]:
@@ -164,6 +183,13 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
             str(p), f"line 4 names {len(names)} markers but NumMarkers is {n_markers}"
         )
 
+    if (components := [c for c in _cells(lines[4]) if c]) and all(map(_is_number, components)):
+        raise DataFileError(
+            str(p),
+            "line 5 holds numbers where the X1 Y1 Z1 ... labels belong: a header line is "
+            "missing (a TRC header has 5 lines: PathFileType, the keys, their values, the "
+            "marker names, the X/Y/Z labels)",
+        )
     width = 2 + 3 * n_markers
     first = 5
     while first < len(lines) and not lines[first].strip():

@@ -97,6 +97,11 @@ def test_blank_cells_make_the_marker_nan(tmp_path: Path) -> None:
         ("", HEADER, r"no data rows"),
         ("1\t0\t1\t2\t3\t4\t5\t6\n", HEADER.replace("\tmm\t", "\tinch\t"), r"Units 'inch'"),
         (
+            "2\t0.01\t1\t2\t3\t4\t5\t6\n",
+            HEADER.replace("\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n\n", "1\t0\t1\t2\t3\t4\t5\t6\n"),
+            r"line 5 holds numbers where the X1 Y1 Z1 ... labels belong",
+        ),
+        (
             "1\t0\t1\t2\t3\t4\t5\t6\n",
             HEADER.replace("\t3\t2\t", "\t3\t3\t"),
             r"names 2 markers but NumMarkers is 3",
@@ -134,6 +139,7 @@ def test_blank_cells_make_the_marker_nan(tmp_path: Path) -> None:
         "time-order",
         "empty",
         "units",
+        "no-xyz-line",
         "num-markers",
         "not-trc",
         "inf",
@@ -148,6 +154,13 @@ def test_bad_files(tmp_path: Path, body: str, header: str, pattern: str) -> None
     with pytest.raises(DataFileError, match=pattern) as exc:
         read_trc(p)
     assert exc.value.path == str(p)
+
+
+@pytest.mark.parametrize("units", ["millimeters", "MILLIMETERS", "MM"])
+def test_units_as_opensim_spells_them(tmp_path: Path, units: str) -> None:
+    body = "1\t0.00\t1\t2\t3\t4\t5\t6\n"
+    m = read_trc(_write(tmp_path, body, HEADER.replace("\tmm\t", f"\t{units}\t")))
+    np.testing.assert_array_equal(m.positions, read_trc(_write(tmp_path, body)).positions)
 
 
 def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
