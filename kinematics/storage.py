@@ -20,9 +20,10 @@ sample. Two header styles occur in the example data and both are read:
 The first header line is the table's name unless it is itself a ``key=value``
 line. ``key=value`` and ``key value`` lines go into :attr:`Table.metadata`
 (values kept as text; free-text lines are joined under ``description``);
-``inDegrees`` becomes :attr:`Table.in_degrees`; when absent, OpenSim's
-default applies: ``True`` for an old-version ``.mot`` (a SIMM motion, unless
-it says "Angles are in radians."), else ``False``. Cells are separated by tabs or any
+``inDegrees`` becomes :attr:`Table.in_degrees`, except that an old-version
+``.mot`` (no ``version=`` >= 1: a SIMM motion) is in degrees whatever its
+header says, as OpenSim's ``Storage`` reads it (with a warning where it says
+``inDegrees=no``); when absent, ``False``. Cells are separated by tabs or any
 whitespace. Every row must have one number per label, no cell may be NaN
 and time must strictly increase; otherwise :class:`DataFileError` names the
 file and the line.
@@ -41,6 +42,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -252,7 +254,17 @@ def read_table(path: str | os.PathLike[str]) -> Table:
         line_no = next(
             i + 1 for i, ln in enumerate(lines[:end]) if ln.strip().startswith("inDegrees")
         )
-        in_degrees = _parse_bool(p, "inDegrees", metadata.pop("inDegrees"), line_no)
+        stated = _parse_bool(p, "inDegrees", metadata.pop("inDegrees"), line_no)
+    else:  # what the description says, if anything
+        stated = False if "Angles are in radians." in metadata.get("description", "") else None
+    if in_degrees and stated is False:
+        warnings.warn(
+            f"{p}: an old-version .mot (no version=1 line) that says its angles are radians "
+            "is read in degrees, as OpenSim's Storage reads every such file; add version=1 "
+            "to its header if they are radians",
+            stacklevel=2,
+        )
+    in_degrees = in_degrees or bool(stated)
 
     label_idx = next((i for i in range(end + 1, len(lines)) if lines[i].strip()), None)
     if label_idx is None:
@@ -328,21 +340,20 @@ def read_table(path: str | os.PathLike[str]) -> Table:
 
 
 def _default_in_degrees(p: Path, metadata: dict[str, str]) -> bool:
-    """OpenSim's default when there is no ``inDegrees`` line: an old-version
-    (no ``version=`` >= 1) ``.mot`` is a SIMM motion, in degrees unless it
-    says "Angles are in radians."; anything else is in radians."""
+    """Whether OpenSim's Storage reads the file in degrees before its
+    ``inDegrees`` line: an old-version (no ``version=`` >= 1) ``.mot`` is a
+    SIMM motion, in degrees whatever its header says (``Storage::Storage``);
+    an old ``.sto`` that says "Angles are in degrees." too; anything else
+    is in radians unless ``inDegrees`` says otherwise."""
     try:
         version = int(metadata.get("version", "0"))
     except ValueError:
         version = 0
     if version >= 1:
         return False
-    description = metadata.get("description", "").splitlines()
-    if "Angles are in degrees." in description:
+    if p.suffix.lower() == ".mot":
         return True
-    if "Angles are in radians." in description:
-        return False
-    return p.suffix.lower() == ".mot"
+    return "Angles are in degrees." in metadata.get("description", "").splitlines()
 
 
 def _is_number(token: str) -> bool:

@@ -9,6 +9,7 @@ writes goes to pytest's ``tmp_path``.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -247,3 +248,27 @@ def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
 def test_table_rejects_inconsistent_shapes() -> None:
     with pytest.raises(ValueError, match="shape"):
         Table(np.zeros(3), ("a", "b"), np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize(
+    ("suffix", "header", "degrees", "warned"),
+    [
+        (".mot", "nRows=2\nnColumns=2\ninDegrees=no\n", True, True),
+        (".mot", "nRows=2\nnColumns=2\nAngles are in radians.\n", True, True),
+        (".mot", "nRows=2\nnColumns=2\n", True, False),
+        (".sto", "nRows=2\nnColumns=2\ninDegrees=no\n", False, False),
+        (".mot", "version=1\nnRows=2\nnColumns=2\ninDegrees=no\n", False, False),
+        (".mot", "version=1\nnRows=2\nnColumns=2\ninDegrees=yes\n", True, False),
+    ],
+    ids=["old-mot-no", "old-mot-radians-text", "old-mot", "old-sto-no", "v1-no", "v1-yes"],
+)
+def test_angle_units_as_opensims_storage(tmp_path, suffix, header, degrees, warned):
+    # OpenSim's Storage reads an old-version .mot (a SIMM motion) in degrees
+    # whatever its header says; mrsolve does too, and says so.
+    path = tmp_path / f"old{suffix}"
+    path.write_text(f"Coordinates\n{header}endheader\ntime\tknee\n0\t10\n1\t20\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        table = read_table(path)
+    assert table.in_degrees is degrees
+    assert any("read in degrees, as OpenSim" in str(w.message) for w in caught) is warned
