@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -32,7 +32,14 @@ from .storage import Table, read_table
 if TYPE_CHECKING:
     from .skeleton import Skeleton
 
-__all__ = ["coordinate_values", "check_motion", "Motion", "load_motion", "IMPLAUSIBLE_COORDINATE"]
+__all__ = [
+    "coordinate_labels",
+    "coordinate_values",
+    "check_motion",
+    "Motion",
+    "load_motion",
+    "IMPLAUSIBLE_COORDINATE",
+]
 
 #: The largest coordinate magnitude [rad or m] taken for a pose: a value
 #: beyond it (a million radians, a thousand kilometres) is an export fault,
@@ -42,6 +49,20 @@ IMPLAUSIBLE_COORDINATE = 1e6
 #: twice its own range, is in degrees [rad] (two turns: no joint turns that
 #: far, while a degree column of a gait trial passes 12.6 deg somewhere).
 DEGREES_LIKE_RADIANS = 4.0 * math.pi
+
+
+def coordinate_labels(table: Table) -> Table:
+    """`table` with OpenSim 4 state paths as coordinate names: the column
+    ``/jointset/<joint>/<coordinate>/value`` (a states file of Moco or of
+    a forward simulation) is the coordinate's; its other state columns
+    (speeds, muscle states) are then columns of no coordinate (ignored with
+    the warning :func:`check_motion` gives), as OpenSim's AnalyzeTool reads
+    such files."""
+    labels = tuple(
+        lab.rsplit("/", 2)[1] if lab.startswith("/") and lab.endswith("/value") else lab
+        for lab in table.labels
+    )
+    return table if labels == table.labels else replace(table, labels=labels)
 
 
 def _listed(names: list[str]) -> str:
@@ -218,6 +239,6 @@ def load_motion(
 ) -> Motion:
     """Read a model and a motion (`.mot`/`.sto`) and check they fit."""
     model = read_osim(model_path, ignore_unsupported=ignore_unsupported)
-    table = read_table(motion_path)
+    table = coordinate_labels(read_table(motion_path))
     q = coordinate_values(model, table)  # checks that they fit
     return Motion(model, table, q)

@@ -242,3 +242,27 @@ def test_an_unwritable_scaled_model_is_one_line(capsys, tmp_path):
     argv = ["scale", "--setup", str(write_parts_setup(tmp_path)), "--out", "/proc/x.osim"]
     argv.append("--quiet")
     _refused(capsys, argv, tmp_path, "/proc/x.osim", "cannot write the scaled model")
+
+
+@needs_data
+def test_a_states_file_with_state_paths_is_read_as_its_coordinates(tmp_path):
+    # Moco's and OpenSim 4's states files name columns by state path
+    # (/jointset/<joint>/<coordinate>/value, .../speed): read as the
+    # coordinates (in radians), as OpenSim's AnalyzeTool reads them.
+    from mrsolve.kinematics.motion import load_motion
+    from mrsolve.kinematics.storage import read_table
+
+    motion = load_motion(MODEL, IK)
+    table = read_table(IK)
+    values = np.radians(table.data)
+    rotational = motion.rotational_labels()
+    values = np.where([lab in rotational for lab in table.labels], values, table.data)
+    joint = {a.coordinate: j.name for j in motion.model.joints for a in j.axes if a.coordinate}
+    labels = [f"/jointset/{joint[lab]}/{lab}/value" for lab in table.labels]
+    speeds = [lab.replace("/value", "/speed") for lab in labels]
+    states = Table(table.times, (*labels, *speeds), np.hstack([values, 0 * values]))
+    path = tmp_path / "states.sto"
+    path.write_text(sto_text(path, states))
+    with pytest.warns(UserWarning, match="speed"):
+        read = load_motion(MODEL, path)
+    np.testing.assert_allclose(read.q, motion.q, atol=1e-12)
