@@ -6,7 +6,8 @@ body it acts on, the frames its force and point are expressed in, and three
 *identifiers*: column-label prefixes in the ``datafile`` (``ground_force_v``
 selects ``ground_force_vx``, ``_vy``, ``_vz``, in file order). The datafile
 path is taken relative to the xml's folder (OpenSim first tries the working
-directory; the example data rely on the xml's folder).
+directory; the example data rely on the xml's folder); a Windows path is
+read as :func:`~mrsolve.models.files.setup_path` says.
 
 How OpenSim 4.6 turns the data into loads (``ExternalForce::
 extendConnectToModel``): each of the nine columns becomes its own function of
@@ -40,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.files import not_a_file
+from mrsolve.models.files import not_a_file, setup_path
 
 from .filtering import NaturalSpline
 from .storage import Table, read_table
@@ -213,8 +214,7 @@ def _datafile(p: Path, loads_elem: ET.Element) -> Path:
     datafile = _text(loads_elem, "datafile")
     if not datafile:
         raise DataFileError(str(p), "no <datafile>; it names the .mot holding the load data")
-    data_path = Path(datafile)
-    return data_path if data_path.is_absolute() else p.parent / data_path
+    return setup_path(p, datafile)
 
 
 def loads_datafile(path: str | os.PathLike[str]) -> Path:

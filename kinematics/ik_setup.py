@@ -10,10 +10,23 @@ What is read, with OpenSim 4.6's defaults where the file leaves it out:
 - ``model_file``, ``marker_file``, ``coordinate_file``,
   ``results_directory``, ``output_motion_file``: paths, relative to the
   setup file's folder (OpenSim changes into that folder before it reads or
-  writes them); empty or ``Unassigned`` means none.
+  writes them); empty or ``Unassigned`` means none. A Windows path
+  (backslashes) not found as written is read with the backslashes as
+  separators, with a warning (:func:`~mrsolve.models.files.setup_path`).
 - ``time_range`` (default -Inf to Inf: the whole trial), ``accuracy``
   (1e-5), ``constraint_weight`` (Inf), ``report_errors`` (true),
   ``report_marker_locations`` (false).
+
+An object element with a ``file`` attribute (``<IKTaskSet file="tasks.xml"/>``)
+is read from that file, as OpenSim's ``Object::readObjectFromXMLNodeOrFile``
+does: the path is relative to the top-level setup's folder (OpenSim's
+working directory while it reads the setup, also for a file named inside an
+included one), and the file's root is the object's element, bare or as the
+first element of an ``<OpenSimDocument>``; the elements inline are then
+not read. OpenSim does this for objects held by a property (a tool's
+IKTaskSet, a ScaleTool's parts, their sets); the members of a set it reads
+as written, so a ``file`` attribute on one is refused here rather than
+silently ignored.
 
 The tool's ``name`` attribute is kept: OpenSim names its error file
 ``<name>_ik_marker_errors.sto``.
@@ -29,7 +42,7 @@ from pathlib import Path
 from typing import Literal
 
 from mrsolve.models.exceptions import DataFileError
-from mrsolve.models.files import read_xml_part
+from mrsolve.models.files import read_xml_part, setup_path
 
 __all__ = ["IKMarkerTask", "IKCoordinateTask", "IKSetup", "read_ik_setup", "VALUE_TYPES"]
 
@@ -117,13 +130,59 @@ class SetupReader:
     def __init__(self, path: Path):
         self.path = path
         self.folder = path.parent
+        # The file of each element read through a file attribute (errors
+        # name it); the others are the setup's.
+        self.origin: dict[ET.Element, Path] = {}
+        # Each path as written -> as resolved, so a fallback warns once.
+        self.paths: dict[str, Path] = {}
 
     def fail(self, elem: ET.Element | None, problem: str) -> DataFileError:
         where = ""
         if elem is not None:
             name = elem.get("name")
             where = f"<{elem.tag} name={name!r}>: " if name else f"<{elem.tag}>: "
+        origin = self.origin.get(elem) if elem is not None else None
+        if origin is not None:
+            return DataFileError(str(origin), f"{where}{problem} (included by {self.path})")
         return DataFileError(str(self.path), where + problem)
+
+    def resolve(self, written: str) -> Path:
+        """A path as written in the setup (or a file it includes), resolved
+        against the setup's folder."""
+        if written not in self.paths:
+            self.paths[written] = setup_path(self.path, written)
+        return self.paths[written]
+
+    def part(self, owner: ET.Element | None, tag: str) -> ET.Element | None:
+        """`owner`'s ``tag`` element (None if it has none), read from the file
+        its ``file`` attribute names when it has one (see the module
+        docstring)."""
+        elem = owner.find(tag) if owner is not None else None
+        written = elem.get("file", "") if elem is not None else ""
+        if not written:
+            return elem
+        path = self.resolve(written)
+        try:
+            found = read_xml_part(path, tag, f"an OpenSim <{tag}> .xml")
+        except DataFileError as e:
+            raise self.fail(elem, f'file="{written}": {e}') from None
+        for e in found.iter():
+            self.origin[e] = path
+        return found
+
+    def members(self, holder: ET.Element | None) -> list[ET.Element]:
+        """The objects of the set `holder` (none if None), comments left out."""
+        objects = holder.find("objects") if holder is not None else None
+        out = [c for c in objects if c.tag is not ET.Comment] if objects is not None else []
+        for c in out:
+            if c.get("file"):
+                raise self.fail(
+                    c,
+                    f'file="{c.get("file")}" on a member of <{holder.tag}>: OpenSim ignores '
+                    f"it and reads the element as written; inline the {c.tag} or give the "
+                    f"whole <{holder.tag}> a file attribute",
+                )
+        return out
 
     def text(self, elem: ET.Element, tag: str) -> str | None:
         child = elem.find(tag)
@@ -154,7 +213,7 @@ class SetupReader:
         text = self.text(elem, tag)
         if not text or text == "Unassigned":
             return None
-        return Path(os.path.normpath(self.folder / text))
+        return self.resolve(text)
 
     def weight(self, task: ET.Element) -> float:
         w = self.number(task, "weight", 0.0)
@@ -183,13 +242,13 @@ class SetupReader:
     ) -> tuple[tuple[IKMarkerTask, ...], tuple[IKCoordinateTask, ...]]:
         """The marker and coordinate tasks of `owner`'s ``IKTaskSet``."""
         markers, coordinates = [], []
-        objects = owner.find("IKTaskSet/objects")
-        for t in list(objects) if objects is not None else []:
+        holder = self.part(owner, "IKTaskSet")
+        for t in self.members(holder):
             if t.tag == "IKMarkerTask":
                 markers.append(self.marker_task(t))
             elif t.tag == "IKCoordinateTask":
                 coordinates.append(self.coordinate_task(t))
-            elif t.tag is not ET.Comment:
+            else:
                 raise self.fail(t, "unknown task type; expected IKMarkerTask or IKCoordinateTask")
         for tasks in (markers, coordinates):
             names = [t.name for t in tasks]
@@ -198,9 +257,7 @@ class SetupReader:
                 what = (
                     f"tasks named {', '.join(twice)} appear twice" if twice else "a nameless task"
                 )
-                raise self.fail(
-                    owner.find("IKTaskSet"), f"{what}; each task names one marker or coordinate"
-                )
+                raise self.fail(holder, f"{what}; each task names one marker or coordinate")
         return tuple(markers), tuple(coordinates)
 
     def read(self, tool: ET.Element) -> IKSetup:
@@ -258,7 +315,8 @@ def read_ik_setup(path: str | os.PathLike[str]) -> IKSetup:
         The :class:`IKSetup`, paths resolved against the file's folder.
 
     Raises:
-        DataFileError: Missing or malformed file, no InverseKinematicsTool,
+        DataFileError: Missing or malformed file (the setup or a file its
+            ``file`` attribute names), no InverseKinematicsTool,
             a value that is not what OpenSim accepts (weight < 0, unknown
             value_type, time_range not two numbers), a task named twice.
     """

@@ -19,7 +19,12 @@ A ScaleTool has three parts, each run when present (and applied):
 
 ``mass`` [kg] is the subject's: when positive, the scaled model's body
 masses are scaled to sum to it. Paths are relative to the setup file's
-folder (OpenSim prefixes them with it); empty or ``Unassigned`` means none.
+folder (OpenSim prefixes them with it), also in a part read from another
+file; empty or ``Unassigned`` means none. Any of the parts and sets above
+(``ModelScaler``, ``MeasurementSet``, a Measurement's ``MarkerPairSet`` ...)
+may be read from a file named by its ``file`` attribute
+(``<MeasurementSet file="measurements.xml"/>``), as in the IK tool's setup
+(:mod:`~mrsolve.kinematics.ik_setup`), as may Windows paths.
 Output file names are kept as written (``output_model_file`` ...): mrsolve
 writes where its command line says.
 
@@ -210,16 +215,12 @@ class _ScaleReader(SetupReader):
         return (values[0], values[1])
 
     def objects(self, elem: ET.Element | None, path: str, tag: str) -> list[ET.Element]:
-        """The ``tag`` children of `elem`'s ``path/objects``; other object
-        types there are an error."""
-        holder = elem.find(f"{path}/objects") if elem is not None else None
-        out = []
-        for child in list(holder) if holder is not None else []:
-            if child.tag is ET.Comment:
-                continue
+        """The ``tag`` members of `elem`'s set ``path``; other object types
+        there are an error."""
+        out = self.members(self.part(elem, path))
+        for child in out:
             if child.tag != tag:
                 raise self.fail(child, f"unexpected in <{path}>; expected <{tag}>")
-            out.append(child)
         return out
 
     def measurement(self, m: ET.Element) -> Measurement:
@@ -298,9 +299,9 @@ class _ScaleReader(SetupReader):
         )
 
     def read_tool(self, tool: ET.Element) -> ScaleSetup:
-        maker = tool.find("GenericModelMaker")
-        scaler = tool.find("ModelScaler")
-        placer = tool.find("MarkerPlacer")
+        maker = self.part(tool, "GenericModelMaker")
+        scaler = self.part(tool, "ModelScaler")
+        placer = self.part(tool, "MarkerPlacer")
         mass = self.number(tool, "mass", -1.0)
         if not math.isfinite(mass):
             raise self.fail(tool, f"<mass> is {mass}; expected a number [kg]")
@@ -326,8 +327,9 @@ def read_scale_setup(path: str | os.PathLike[str]) -> ScaleSetup:
         The :class:`ScaleSetup`, paths resolved against the file's folder.
 
     Raises:
-        DataFileError: Missing or malformed file, no ScaleTool, or a value
-            OpenSim would not take (see the module docstring).
+        DataFileError: Missing or malformed file (the setup or one it
+            includes), no ScaleTool, or a value OpenSim would not take (see
+            the module docstring).
     """
     p = Path(path)
     tool = read_xml_part(p, "ScaleTool", "an OpenSim scale setup .xml")

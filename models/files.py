@@ -15,6 +15,7 @@ import contextlib
 import os
 import shutil
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
@@ -25,6 +26,7 @@ __all__ = [
     "replace_folder",
     "ensure_folder",
     "read_xml_part",
+    "setup_path",
     "exclusive",
     "not_a_file",
 ]
@@ -157,6 +159,32 @@ def not_a_file(path: str | os.PathLike[str], what: str) -> str | None:
     if p.is_dir():
         return f"is a folder, not a file (expected {what})"
     return f"file not found (expected {what})"
+
+
+def setup_path(setup: str | os.PathLike[str], written: str) -> Path:
+    """The file a path written in the OpenSim setup `setup` (an .xml) names:
+    relative to the setup's folder, as OpenSim reads it from there.
+
+    Setups written on Windows separate folders with backslashes, which
+    POSIX takes as part of a name (OpenSim on Linux then fails too). Such a
+    path that is not found as written is tried with the backslashes as
+    separators; when that one exists it is used, with a warning naming the
+    setup and the path used. Otherwise the path as written is returned,
+    for the reader's "file not found" to name it.
+    """
+    folder = Path(setup).parent
+    path = Path(os.path.normpath(folder / written))
+    if "\\" not in written or path.exists():
+        return path
+    posix = Path(os.path.normpath(folder / written.replace("\\", "/")))
+    if not posix.exists():
+        return path
+    warnings.warn(
+        f"{setup}: '{written}' is not found as written; reading {posix} (the backslashes "
+        "taken as folder separators, as on Windows)",
+        stacklevel=2,
+    )
+    return posix
 
 
 def read_xml_part(path: str | os.PathLike[str], tag: str, what: str):
