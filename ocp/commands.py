@@ -297,9 +297,7 @@ def _estimate(a: argparse.Namespace) -> int:
 
 def _run_study(a: argparse.Namespace, study, default_out: Path) -> int:
     """Estimate, validate, write the folder (:mod:`mrsolve.ocp.study`)."""
-    from mrsolve.models.files import replace_folder
-
-    from .output import check_output_folder, is_output_folder
+    from .output import check_output_folder, replace_output
     from .study import run_study, study_files
 
     started = time.perf_counter()
@@ -314,7 +312,7 @@ def _run_study(a: argparse.Namespace, study, default_out: Path) -> int:
             print(f"[{time.perf_counter() - started:6.1f} s] {line}", flush=True)
 
     result = run_study(study, options, progress)
-    written = replace_folder(out, study_files(out, result), is_output_folder)
+    written = replace_output(out, study_files(out, result))
     if not a.quiet:
         for p in written:
             print(f"wrote {p}")

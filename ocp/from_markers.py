@@ -43,11 +43,11 @@ from mrsolve.kinematics.scaling import scale_model
 from mrsolve.kinematics.storage import write_sto_files
 from mrsolve.kinematics.trc import MarkerTrajectories, read_trc
 from mrsolve.models.exceptions import DataFileError, OptionError
-from mrsolve.models.files import ensure_folder, replace_folder
+from mrsolve.models.files import ensure_folder
 from mrsolve.models.osim import read_osim
 from mrsolve.models.osim_writer import write_osim
 
-from .output import FROM_MARKERS_SCHEMA, is_output_folder, solution_files
+from .output import FROM_MARKERS_SCHEMA, replace_output, solution_files
 from .problem import ProblemSpec, build_problem
 from .solution import Solution
 from .solver import SolverOptions, check_solve_arguments, solve
@@ -232,7 +232,7 @@ def run_from_markers(
             "stages": stages,
         }
         files["summary.json"] = json.dumps(summary, indent=1) + "\n"
-        written = replace_folder(out, files, is_output_folder)
+        written = replace_output(out, files)
     return FromMarkers(recorded_sol, tuple(stages), tuple(written))
 
 

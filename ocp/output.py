@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from os import PathLike
@@ -67,6 +68,8 @@ __all__ = [
     "read_result",
     "is_output_folder",
     "check_output_folder",
+    "foreign_entries",
+    "replace_output",
     "problem_from_summary",
     "solve_settings",
     "static_result",
@@ -114,6 +117,8 @@ TABLES = (
     "fiber_lengths",
     "reserves",
 )
+#: Those a static optimization writes.
+STATIC_TABLES = ("activations", "tendon_forces", "reserves")
 
 
 # ---- writing --------------------------------------------------------------------
@@ -272,14 +277,49 @@ def is_output_folder(folder: Path) -> bool:
     )
 
 
+#: What mrsolve writes into an output folder besides result tables
+#: (``*.sto``) and summaries: the other solves of the folder, a verification
+#: report, figures (``mrsolve plot``'s default), the stages of from-markers.
+_WRITTEN_FOLDERS = ("failed_iterate", "without_emg", "plots", "scale", "ik", "id", "solve")
+_WRITTEN_SUFFIXES = (".sto", ".json", ".md", ".osim", ".csv")
+
+
+def foreign_entries(folder: str | Path) -> list[str]:
+    """The entries of an output folder that no mrsolve command writes there
+    (the user's own files), sorted; hidden ones (``.DS_Store``) aside."""
+    out = Path(folder)
+    return sorted(
+        e.name
+        for e in out.iterdir()
+        if not e.name.startswith(".")
+        and not (e.is_file() and e.suffix.lower() in _WRITTEN_SUFFIXES)
+        and not (e.is_dir() and (e.name in _WRITTEN_FOLDERS or is_output_folder(e)))
+    )
+
+
 def check_output_folder(folder: str | Path) -> Path:
     """`folder`, if a solve may write its results there (missing, empty, or
-    an earlier output folder); checked before any work (DataFileError)."""
+    an earlier output folder, which is replaced as a whole, its figures and
+    verification included, so one holding files of the user's is refused);
+    checked before any work (DataFileError)."""
     out = Path(folder)
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not is_output_folder(out))):
         what = "is a file" if not out.is_dir() else "exists and does not hold mrsolve results"
         raise DataFileError(str(out), f"{what}; choose an empty or new folder for the results")
+    if out.is_dir() and (others := foreign_entries(out)):
+        listed = ", ".join(others[:3]) + (" ..." if len(others) > 3 else "")
+        raise DataFileError(
+            str(out),
+            f"holds an earlier output and {listed}, which mrsolve did not write: replacing the "
+            "output as a whole would delete it; move it away or choose another folder",
+        )
     return out
+
+
+def replace_output(folder: str | Path, files: Mapping[str, str | bytes]) -> list[Path]:
+    """Make `folder` hold exactly `files` (:func:`~mrsolve.models.files.replace_folder`),
+    once :func:`check_output_folder` allows it."""
+    return replace_folder(check_output_folder(folder), files, is_output_folder)
 
 
 def _json_ready(key: str, value):
@@ -375,7 +415,7 @@ def write_solution(
     for name, other in (subfolders or {}).items():
         for key, text in solution_files(out / name, other).items():
             files[f"{name}/{key}"] = text
-    return replace_folder(out, files, is_output_folder)
+    return replace_output(out, files)
 
 
 def write_static(
@@ -400,7 +440,7 @@ def write_static(
     if not so.converged:
         tables = {f"{FAILED_ITERATE}/{name}": t for name, t in tables.items()}
     files = _files(out, tables, static_summary(so, problem))
-    return replace_folder(out, files, is_output_folder)
+    return replace_output(out, files)
 
 
 def add_files(
@@ -558,10 +598,13 @@ def read_result(folder: str | Path) -> Result:
             str(where / "activations.sto"), "not found: is this a solve's output folder?"
         )
     tables = {}
+    expected = STATIC_TABLES if summary.get("kind") == "static" else TABLES
     for name in TABLES:
         p = where / f"{name}.sto"
         if p.is_file():
             tables[name] = read_table(p)
+        elif name in expected:
+            warnings.warn(f"{where}: no {name}.sto (what uses it is left out)", stacklevel=2)
     return Result(out, summary, tables)
 
 

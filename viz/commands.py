@@ -107,6 +107,14 @@ def _plot(a: argparse.Namespace) -> int:
     static = None
     if a.static:
         static = read_result(a.static)
+        if not static.is_static:
+            from mrsolve.models.exceptions import DataFileError
+
+            raise DataFileError(
+                str(a.static),
+                "--static: holds a dynamic solve, not a static optimization (mrsolve static "
+                "writes one); give it as a folder to plot instead",
+            )
     elif not a.no_static:
         dynamic = [r for r in results if not r.is_static]
         if dynamic:
