@@ -53,6 +53,7 @@ __all__ = [
     "loads_datafile",
     "identifier_columns",
     "evaluate_loads",
+    "loads_span",
 ]
 
 #: GCVSpline degree OpenSim uses for force, point and torque data.
@@ -336,6 +337,18 @@ def _sampler(times: np.ndarray, values: np.ndarray):
     return NaturalSpline(times, values, LOAD_SPLINE_DEGREE)
 
 
+def loads_span(loads: ExternalLoads) -> tuple[float, float]:
+    """The times [s] :func:`evaluate_loads` samples the loads at by default:
+    those of their data and, beyond either end, half the data's median
+    sample interval (enough for OpenSim's resampled ID frames, e.g. -5e-7
+    s)."""
+    t = loads.data.times
+    if t.size < 2:
+        return -np.inf, np.inf
+    reach = 0.5 * float(np.median(np.diff(t)))
+    return float(t[0]) - reach, float(t[-1]) + reach
+
+
 def evaluate_loads(
     loads: ExternalLoads,
     times: np.ndarray,
@@ -349,8 +362,7 @@ def evaluate_loads(
         times: Where to sample, shape ``(k,)`` [s].
         max_extrapolation: How far outside the data's time range sampling is
             allowed [s] (the natural spline continues linearly there, as in
-            OpenSim). Default: half the median sample interval of the data,
-            enough for OpenSim's resampled ID frames (e.g. -5e-7 s).
+            OpenSim). Default: :func:`loads_span`.
 
     Returns:
         ``{name: (force (k, 3) [N], point (k, 3) [m], torque (k, 3) [N m])}``.
@@ -367,10 +379,10 @@ def evaluate_loads(
     table = loads.data
     data_t = table.times
     if max_extrapolation is None:
-        max_extrapolation = 0.5 * float(np.median(np.diff(data_t))) if data_t.size > 1 else np.inf
-    if t.size and (
-        t.min() < data_t[0] - max_extrapolation or t.max() > data_t[-1] + max_extrapolation
-    ):
+        start, end = loads_span(loads)
+    else:
+        start, end = data_t[0] - max_extrapolation, data_t[-1] + max_extrapolation
+    if t.size and (t.min() < start or t.max() > end):
         raise DataFileError(
             loads.datafile,
             f"loads are needed from {t.min():.6g} s to {t.max():.6g} s but the data cover "

@@ -28,7 +28,7 @@ from mrsolve.models.exceptions import DataFileError, OptionError
 
 from .couplers import coupler_jacobian, independent_coordinates
 from .cubic_spline import cubic_spline
-from .external_loads import read_external_loads
+from .external_loads import loads_span, read_external_loads
 from .filtering import cutoff_frequency
 from .motion import Motion
 from .storage import read_table
@@ -135,8 +135,15 @@ def window_data(
     cutoff = cutoff_frequency(cutoff_hz)
     times_all = motion.table.times
     idx = motion.window(t0, t1)
-    lo = max(int(idx[0]) - pad_frames, 0)
-    hi = min(int(idx[-1]) + pad_frames, times_all.size - 1)
+    external = None if loads is None else read_external_loads(loads)
+    # The padding stops where the motion ends, and where the loads do.
+    first, last = 0, times_all.size - 1
+    if external is not None:
+        start, end = loads_span(external)
+        first = max(first, int(np.searchsorted(times_all, start, side="left")))
+        last = min(last, int(np.searchsorted(times_all, end, side="right")) - 1)
+    lo = max(int(idx[0]) - pad_frames, min(first, int(idx[0])))
+    hi = min(int(idx[-1]) + pad_frames, max(last, int(idx[-1])))
     times = times_all[lo : hi + 1]
     _, evaluate = coordinate_splines(motion, cutoff)
     if times.size < MIN_WINDOW_FRAMES:
@@ -162,10 +169,8 @@ def window_data(
         )
     else:
         qdd = evaluate(times, 2)
-        external = ()
-        if loads is not None:
-            external = applied_loads(motion.skeleton, read_external_loads(loads), times, q)
-        torque = inverse_dynamics(motion.skeleton, q, qd, qdd, external)
+        applied = () if external is None else applied_loads(motion.skeleton, external, times, q)
+        torque = inverse_dynamics(motion.skeleton, q, qd, qdd, applied)
     if model.couplers:
         onto_free = np.einsum("nc,nci->ni", torque, coupler_jacobian(model, q))
         torque = onto_free[:, [free.index(c) for c in coordinates]]

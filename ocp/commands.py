@@ -341,7 +341,6 @@ def _from_markers(a: argparse.Namespace, trial) -> int:
     """Scale, IK, ID and solve (:mod:`mrsolve.ocp.from_markers`)."""
     from .from_markers import run_from_markers
     from .output import check_output_folder
-    from .transcription import make
 
     started = time.perf_counter()
     name = (a.example or "from_markers") + ("_from_markers" if a.example else "")
@@ -362,7 +361,7 @@ def _from_markers(a: argparse.Namespace, trial) -> int:
         spec=spec,
         solve_options={
             "formulation": a.formulation or 3,
-            "transcription": make(a.transcription, a.intervals, a.degree),
+            "transcription": _transcription(a),
             "guess": a.guess,
         },
         options=options,
@@ -379,6 +378,32 @@ def _from_markers(a: argparse.Namespace, trial) -> int:
     return 0 if sol.converged else 1
 
 
+class _Given(argparse.Action):
+    """Stores an option's value and notes that it was given (``<dest>_given``):
+    a default may stand where the option means nothing, a value given may not."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
+
+
+def _transcription(a: argparse.Namespace):
+    """The Transcription of --transcription, --intervals and --degree; a
+    --degree given with the trapezoidal rule, which has none, is refused."""
+    from mrsolve.models.exceptions import OptionError
+
+    from .transcription import make
+
+    if a.transcription == "trapezoidal" and getattr(a, "degree_given", False):
+        raise OptionError(
+            "degree",
+            a.degree,
+            "no --degree with --transcription trapezoidal (the trapezoidal rule has no "
+            "degree; --degree is lgr's)",
+        )
+    return make(a.transcription, a.intervals, a.degree)
+
+
 def _solve(a: argparse.Namespace) -> int:
     from .examples import STUDIES, example
 
@@ -390,7 +415,6 @@ def _solve(a: argparse.Namespace) -> int:
     from .output import check_output_folder, write_solution
     from .problem import build_problem
     from .solver import solve
-    from .transcription import make
 
     started = time.perf_counter()
     out = output_folder(a.out, Path("out") / (getattr(a, "example", None) or "solve"))
@@ -400,7 +424,7 @@ def _solve(a: argparse.Namespace) -> int:
         from .examples import example
 
         a.formulation = example(a.example).formulation if a.example else 3
-    tr = make(a.transcription, a.intervals, a.degree)
+    tr = _transcription(a)
     options = solver_options(
         a,
         verbose=not a.quiet,
@@ -439,6 +463,8 @@ def _solve(a: argparse.Namespace) -> int:
         for line in sol.diagnosis.lines(3):
             print(f"  {line}")
         print(f"its iterate is in {out / 'failed_iterate'} (summary.json lists more)")
+        if sol.diagnosis.advice:
+            print(f"advice: {sol.diagnosis.advice}")
     blocks = f" (blocks: {'+'.join(str(b.iterations) for b in sol.blocks)})" if sol.blocks else ""
     print(
         f"formulation {a.formulation}, {a.transcription} {a.intervals} intervals, guess {a.guess}: "
@@ -483,16 +509,20 @@ def _static(a: argparse.Namespace) -> int:
         raise UsageError(
             "static optimization takes no --emg, --us or --estimate (use mrsolve solve)"
         )
+    # --tolerance, --max-iterations and --linear-solver are IPOPT's on the QP.
+    options = solver_options(a)
     problem = build_problem(spec)
     _describe(problem, a.quiet)
     times = problem.data.times
     keep = (times >= problem.t0 - 1e-9) & (times <= problem.t1 + 1e-9)
-    so = static_optimization(problem, times[keep], verbose=not a.quiet)
+    so = static_optimization(problem, times[keep], options=options, verbose=not a.quiet)
     written = write_static(out, so, problem)
     for p in written if not a.quiet else ():
         print(f"wrote {p}")
     if not so.converged:
         print(f"{so.status}: its iterate is in {out / FAILED_ITERATE} (not results)")
+        for line in so.diagnosis.lines(3):
+            print(f"  {line}")
     print(
         f"static optimization: {so.status}, {so.times.size} frames in {so.solve_seconds:.2f} s "
         f"(total {time.perf_counter() - started:.2f} s); results in {out}"
@@ -801,7 +831,9 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
         help="Radau collocation (lgr) or the trapezoidal rule",
     )
     p.add_argument("--intervals", type=int, default=100, help="mesh intervals")
-    p.add_argument("--degree", type=int, default=3, help="collocation degree")
+    p.add_argument(
+        "--degree", type=int, default=3, action=_Given, help="collocation degree (lgr only)"
+    )
     p.add_argument(
         "--infeasible",
         default="relax",
@@ -833,7 +865,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_problem_options(p, example=False)
     add_flags(p)
-    p.set_defaults(run=_static, example=None)
+    # Static optimization's own IPOPT settings (static_optimization.py), tighter
+    # than a dynamic solve's: --tolerance and --max-iterations change them.
+    p.set_defaults(run=_static, example=None, tolerance=1e-10, max_iterations=200)
 
     p = sub.add_parser(
         "run", help="solve an example end to end from the shared data", formatter_class=defaults

@@ -64,9 +64,11 @@ class ActiveBound:
         variable: The part (``activation``, ``reserve``, ...).
         member: The muscle or coordinate.
         side: ``lower`` or ``upper``.
-        bound: The bound's value.
+        bound: The bound's value, in `units`.
         start, end: The span [s].
         points: How many grid points of the span are on the bound.
+        units: The bound's units ("": normalized, as the NLP's variable;
+            a reserve's is a torque, ``N m``).
     """
 
     variable: str
@@ -76,25 +78,30 @@ class ActiveBound:
     start: float
     end: float
     points: int
+    units: str = ""
 
     def describe(self) -> str:
+        units = f" {self.units}" if self.units else ""
         return (
-            f"{self.variable} of {self.member} on its {self.side} bound {self.bound:g} from "
-            f"{self.start:.3f} s to {self.end:.3f} s ({self.points} points)"
+            f"{self.variable} of {self.member} on its {self.side} bound {self.bound:g}{units} "
+            f"from {self.start:.3f} s to {self.end:.3f} s ({self.points} points)"
         )
 
 
 @dataclass(frozen=True)
 class Diagnosis:
-    """Violations, largest first, and active bounds, most points first."""
+    """Violations, largest first, and active bounds, most points first, and
+    one line on what would help (``advice``, None when nothing is known)."""
 
     violations: tuple[Violation, ...]
     active_bounds: tuple[ActiveBound, ...]
+    advice: str | None = None
 
     def to_json(self) -> dict:
         return {
             "largest_violations": [asdict(v) for v in self.violations],
             "active_bounds": [asdict(b) for b in self.active_bounds],
+            "advice": self.advice,
         }
 
     def lines(self, count: int = 3) -> list[str]:
@@ -181,15 +188,18 @@ def _active_bounds(solution) -> list[ActiveBound]:
                     if not on.any():
                         continue
                     idx = np.flatnonzero(on)
+                    # A reserve's variable is e_T = T / T_max: its bound as a torque.
+                    torque = part.name == "reserve"
                     out.append(
                         ActiveBound(
                             part.name,
                             members[part.members[row]],
                             side,
-                            float(bound[idx[0]]),
+                            float(bound[idx[0]]) * (problem.max_reserve if torque else 1.0),
                             float(times[idx[0]]),
                             float(times[idx[-1]]),
                             int(idx.size),
+                            "N m" if torque else "",
                         )
                     )
             start += part.size

@@ -21,7 +21,9 @@ lower bounds: the paper's passive curve is negative below the optimal fiber
 length, so a very short fiber pushes), or where a fiber is stretched so far
 that its passive force exceeds the upper bound. The moment balance of each
 coordinate must be within reach of its reserve plus every muscle at its
-largest force (a necessary condition only).
+largest force (a necessary condition only); where it is not, the T_max
+(``--max-reserve``) that would reach it is reported [N m], and every mode
+stops (relaxing or dropping muscles does not change a reserve).
 
 Frames where a muscle-tendon unit is no longer than its tendon's slack
 length are not infeasible: the muscle transmits no force there (see
@@ -35,6 +37,7 @@ with a margin); ``drop`` leaves those muscles out.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -84,8 +87,11 @@ class Finding:
         who: The muscle (or, for ``reserve``, the coordinate).
         bound: ``tendon_force``, ``fiber_length`` or ``reserve``.
         side: ``lower`` or ``upper``.
-        value: The bound as given.
-        needed: The bound that would hold at every frame (None: none does).
+        value: The bound as given [-]; for ``reserve`` the largest reserve
+            torque, T_max times the reserve bound [N m].
+        needed: The bound that would hold at every frame (None: none does);
+            for ``reserve`` the smallest T_max (``--max-reserve``) that
+            could [N m].
         start, end: Time span of the frames where it fails [s].
         frames: How many frames.
         why: In words.
@@ -102,10 +108,16 @@ class Finding:
     why: str
 
     def describe(self) -> str:
+        span = f"from {self.start:.3f} s to {self.end:.3f} s ({self.frames} frames)"
+        if self.bound == "reserve":
+            return (
+                f"{self.who}: reserve of at most {self.value:g} N m cannot hold {span}: "
+                f"{self.why}; needs --max-reserve >= {self.needed:.3g} N m"
+            )
         fix = "" if self.needed is None else f" (would hold with {self.needed:.3g})"
         return (
-            f"{self.who}: {self.bound} {self.side} bound {self.value:g} cannot hold from "
-            f"{self.start:.3f} s to {self.end:.3f} s ({self.frames} frames): {self.why}{fix}"
+            f"{self.who}: {self.bound} {self.side} bound {self.value:g} cannot hold {span}: "
+            f"{self.why}{fix}"
         )
 
 
@@ -307,11 +319,12 @@ def slack_spans(problem: MuscleRedundancyProblem) -> list[Finding]:
 def _reserve_findings(problem: MuscleRedundancyProblem) -> list[Finding]:
     d, b = problem.data, problem.bounds
     strongest = b.tendon_force[1] * problem.muscles.F_M0  # [N]
-    reach = np.einsum("nmk,m->nk", np.abs(d.moment_arm), strongest)
-    reach += problem.max_reserve * max(abs(b.reserve[0]), abs(b.reserve[1]))
+    muscles = np.einsum("nmk,m->nk", np.abs(d.moment_arm), strongest)  # [N m]
+    widest = max(abs(b.reserve[0]), abs(b.reserve[1]))  # [-]
     out = []
     for k, name in enumerate(problem.coordinates):
-        bad = np.abs(d.torque[:, k]) > reach[:, k]
+        short = np.abs(d.torque[:, k]) - muscles[:, k]  # what the reserve must give [N m]
+        bad = short > problem.max_reserve * widest
         if bad.any():
             s, e, f = _span(d.times, bad)
             out.append(
@@ -319,8 +332,8 @@ def _reserve_findings(problem: MuscleRedundancyProblem) -> list[Finding]:
                     name,
                     "reserve",
                     "upper",
-                    b.reserve[1],
-                    float(np.abs(d.torque[bad, k]).max() / problem.max_reserve),
+                    problem.max_reserve * widest,
+                    _round_up(float(short[bad].max()) / widest),
                     s,
                     e,
                     f,
@@ -329,6 +342,13 @@ def _reserve_findings(problem: MuscleRedundancyProblem) -> list[Finding]:
                 )
             )
     return out
+
+
+def _round_up(x: float, digits: int = 3) -> float:
+    """`x` > 0 rounded up to `digits` significant digits (a printed bound
+    to reach must not fall short of it)."""
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(x)))
+    return math.ceil(x * scale) / scale
 
 
 def prepare(
@@ -345,16 +365,26 @@ def prepare(
         return problem, Feasibility(mode, slack=slack)
     reserves = [f for f in found if f.bound == "reserve"]
     muscles = [f for f in found if f.bound != "reserve"]
-    if mode == "error" or reserves or any(f.needed is None for f in muscles) and mode == "relax":
-        worst = (reserves or [f for f in muscles if f.needed is None] or muscles)[0]
+    names = tuple(dict.fromkeys(f.who for f in muscles))
+    keep = [i for i, n in enumerate(problem.muscles.names) if n not in names]
+    # What --infeasible can do: relax widens muscle bounds that some value
+    # would hold, drop leaves muscles out; neither changes a reserve.
+    relaxable = all(f.needed is not None for f in muscles)
+    going = [m for m, ok in (("relax", relaxable), ("drop", bool(keep))) if ok]
+    if mode == "error" or reserves or mode not in going:
+        if reserves:
+            worst = max(reserves, key=lambda f: f.needed)
+        else:
+            worst = ([f for f in muscles if f.needed is None] or muscles)[0]
         more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
-        hint = "" if mode != "error" else "; --infeasible relax or drop would go on"
+        others = [m for m in going if m != mode]
+        if reserves:
+            hint = "; --infeasible relax and drop leave reserves as they are"
+        else:
+            hint = "; every muscle would be dropped" if mode == "drop" else ""
+            hint += f"; --infeasible {' or '.join(others)} would go on" if others else ""
         raise InfeasibleProblemError(f"infeasible problem: {worst.describe()}{more}{hint}")
     if mode == "drop":
-        names = tuple(dict.fromkeys(f.who for f in muscles))
-        keep = [i for i, n in enumerate(problem.muscles.names) if n not in names]
-        if not keep:
-            raise InfeasibleProblemError("infeasible problem: every muscle would be dropped")
         smaller = problem.subset(keep)
         return smaller, Feasibility(mode, found, dropped=names, slack=slack)
     relaxed: dict[str, dict[str, tuple[float, float]]] = dict(problem.muscle_bounds or {})

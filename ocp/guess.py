@@ -24,6 +24,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from mrsolve.models.exceptions import OptionError
 from mrsolve.muscles import equilibrium
@@ -68,6 +70,12 @@ def initial_guess(t, name: str) -> np.ndarray:
         from .static_optimization import static_optimization
 
         so = static_optimization(p, t.state_times)
+        if not so.converged:
+            warnings.warn(
+                f"the hot guess comes from a static optimization that did not converge "
+                f"({so.status}: {so.diagnosis.lines(1)[0]}); its iterate is used as it is",
+                stacklevel=2,
+            )
         a = so.activations.T  # (M, ns)
         data = p.data.sample(t.state_times)
         a_min = max(p.bounds.activation[0], 0.0)

@@ -20,7 +20,9 @@ A folder holds OpenSim ``.sto`` tables and ``summary.json``, whose
 A solve that did not converge writes no result files: its last iterate
 goes under ``failed_iterate/`` (the same tables), and ``summary.json``
 says why (``diagnosis``: the largest constraint violations and the active
-bounds at that iterate, :mod:`mrsolve.ocp.diagnostics`).
+bounds at that iterate, :mod:`mrsolve.ocp.diagnostics`; a static
+optimization's adds the frames that cannot balance and the reserve bound
+they need, :class:`~mrsolve.ocp.static_optimization.StaticDiagnosis`).
 
 A solve replaces the whole folder (:func:`mrsolve.models.files.replace_folder`):
 nothing of an earlier solve stays behind, an interrupted one leaves the old
@@ -246,8 +248,10 @@ def informed_record(sol: Solution) -> dict:
 
 
 def static_summary(so: StaticSolution, problem: MuscleRedundancyProblem) -> dict:
-    """``summary.json`` of a static optimization."""
-    return {
+    """``summary.json`` of a static optimization; one that did not converge
+    says why (``diagnosis``:
+    :class:`~mrsolve.ocp.static_optimization.StaticDiagnosis`)."""
+    summary = {
         **_header("static", problem),
         "method": "static optimization",
         "converged": so.converged,
@@ -257,6 +261,9 @@ def static_summary(so: StaticSolution, problem: MuscleRedundancyProblem) -> dict
         "solve_seconds": round(so.solve_seconds, 4),
         "max_abs_reserve": float(np.abs(so.reserves).max()) if so.times.size else 0.0,
     }
+    if so.diagnosis is not None:
+        summary["diagnosis"] = so.diagnosis.to_json()
+    return summary
 
 
 def _files(folder: Path, tables: Mapping[str, Table], summary: dict) -> dict[str, str]:

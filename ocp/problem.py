@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
 from pathlib import Path
@@ -536,6 +537,26 @@ def _check_motion_of(spec: ProblemSpec, motion) -> None:
             )
 
 
+def _warn_unspanned(spec: ProblemSpec, moment_arm: np.ndarray) -> None:
+    """Warn of the coordinates of `spec` that none of the problem's muscles
+    spans (`moment_arm` (n, M, K) [m]): their reserves alone balance them."""
+    spanned = np.abs(moment_arm).max(axis=(0, 1)) > MOMENT_ARM_THRESHOLD
+    alone = [c for c, s in zip(spec.coordinates, spanned, strict=True) if not s]
+    if not alone:
+        return
+    which = "chosen muscle" if spec.muscles is not None else "muscle"
+    carry = (
+        "its reserve carries all of its torque"
+        if len(alone) == 1
+        else "their reserves carry all of their torques"
+    )
+    warnings.warn(
+        f"no {which} spans {', '.join(alone)} (moment arms below {MOMENT_ARM_THRESHOLD:g} m): "
+        f"{carry}",
+        stacklevel=3,
+    )
+
+
 def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedundancyProblem:
     """The problem `spec` declares.
 
@@ -583,6 +604,7 @@ def build_problem(spec: ProblemSpec, motion: Motion | None = None) -> MuscleRedu
     if not names:
         raise MrsolveError(f"no muscle of {model.source} spans {', '.join(spec.coordinates)}")
     mi = [window.muscles.index(m) for m in names]
+    _warn_unspanned(spec, window.moment_arm[:, mi, :])
     params = MuscleParameters.from_model(
         model,
         names,

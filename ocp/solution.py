@@ -4,16 +4,54 @@ and the quantities users want at the mesh points of the reported window.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
 from mrsolve.muscles import equilibrium
 
-__all__ = ["SUCCESS", "BlockResult", "Solution"]
+__all__ = ["SUCCESS", "BlockResult", "Solution", "advice"]
 
 #: IPOPT statuses that count as converged, best first.
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT statuses of a problem it found infeasible, or could not make feasible.
+INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
+
+
+def advice(
+    status: str,
+    formulation: int,
+    guess: str | None,
+    iterations: int,
+    reserves_on_bounds: tuple[str, ...] = (),
+    max_reserve: float = 0.0,
+) -> str | None:
+    """One line on what would help a solve that ended with IPOPT's `status`
+    (None: nothing to suggest).
+
+    Args:
+        formulation: 1 to 4.
+        guess: The initial guess's name.
+        iterations: IPOPT's iterations (with Maximum_Iterations_Exceeded:
+            its limit).
+        reserves_on_bounds: Coordinates whose reserve sits on a bound.
+        max_reserve: T_max [N m].
+    """
+    if status in INFEASIBLE and formulation in (1, 2) and guess in ("arbitrary", "paper"):
+        return (
+            "formulations 1 and 2 often fail from the arbitrary guess (the paper's finding): "
+            "try --formulation 3 or 4, or --guess hot"
+        )
+    if status == "Maximum_Iterations_Exceeded":
+        return f"raise --max-iterations (it was {iterations})"
+    if status == "Infeasible_Problem_Detected" and reserves_on_bounds:
+        which = ", ".join(reserves_on_bounds)
+        if len(reserves_on_bounds) > 1:
+            where = f"the reserves of {which} sit on their bounds"
+        else:
+            where = f"the reserve of {which} sits on its bound"
+        return f"raise --max-reserve (it was {max_reserve:g} N m; {where})"
+    return None
 
 
 @dataclass(frozen=True)
@@ -79,10 +117,19 @@ class Solution:
     @cached_property
     def diagnosis(self):
         """The largest constraint violations and active bounds of this
-        iterate (:func:`mrsolve.ocp.diagnostics.diagnose`)."""
+        iterate (:func:`mrsolve.ocp.diagnostics.diagnose`; reserves in N m)
+        and what would help (:func:`advice`)."""
         from .diagnostics import diagnose
 
-        return diagnose(self)
+        found = diagnose(self)
+        reserves = tuple(
+            dict.fromkeys(b.member for b in found.active_bounds if b.variable == "reserve")
+        )
+        number = self.transcribed.form.number
+        hint = advice(
+            self.status, number, self.guess, self.iterations, reserves, self.problem.max_reserve
+        )
+        return replace(found, advice=hint)
 
     @property
     def problem(self):
