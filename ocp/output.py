@@ -106,8 +106,8 @@ COMPOSITE_FOLDERS = {
 #: one plain folder name, never a path, '.', '..' or hidden.
 FOLDER_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 FOLDER_NAME_RULE = (
-    "a folder name of letters, digits, '.', '_' and '-', starting with a letter or digit "
-    "(at most 100 characters)"
+    "a folder name of ASCII letters and digits, '.', '_' and '-', starting with an ASCII "
+    "letter or digit (at most 100 characters)"
 )
 
 #: Tables a folder may hold, by name without ``.sto``.

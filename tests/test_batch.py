@@ -166,7 +166,11 @@ def test_invalid_trials_are_named_before_any_work(tmp_path):
         {"name": "text_for_number", "t0": "soon"},
         {"name": "flag_as_text", "whole": "yes"},
         {"name": "no_model_file", "model": str(tmp_path / "missing.osim")},
-        {"name": "both_loads_and_id", "id": str(GAIT / "subject01_walk_ID.sto")},
+        {
+            "name": "both_loads_and_id",  # in one trial (a trial's id replaces the defaults' loads)
+            "loads": str(GAIT / "subject01_walk_grf.xml"),
+            "id": str(GAIT / "subject01_walk_ID.sto"),
+        },
         {"name": "window_backwards", "t0": 1.5, "t1": 0.7},
         {"name": "not_a_batch_key", "out": "elsewhere"},
     ]
@@ -202,7 +206,7 @@ BAD_FILES = {
     "unknown table": ('[default]\nmodel = "x"\n[[trial]]\nname = "a"\n', "unknown table"),
     "two of one name": ('[[trial]]\nname = "a"\n[[trial]]\nname = "a"\n', "two trials"),
     "name not a folder": ('[[trial]]\nname = "../up"\n', "trial 1: name: '../up'"),
-    "no name": ("[[trial]]\nt0 = 1\n", "trial 1: name: None"),
+    "no name": ("[[trial]]\nt0 = 1\n", "trial 1: no name; expected a folder name"),
     "unknown default": ('[defaults]\nformulaton = 4\n[[trial]]\nname = "a"\n', "formulaton"),
     "name in defaults": ('[defaults]\nname = "a"\n[[trial]]\nname = "b"\n', "[defaults] has"),
 }

@@ -6,9 +6,11 @@ Their keys are ``name`` (the trial's folder under the output folder) and
 ``mrsolve solve``'s options by their long names (``model``, ``ik``,
 ``loads`` or ``id``, ``t0``, ``t1``, ``coordinates`` as a list,
 ``formulation = 4``, ``min-activation`` or ``min_activation``, ``whole =
-true``, ``bound = {tendon_force = [0, 3]}``, ...); a trial's keys override
-the defaults (an empty string unsets a default file: ``loads = ""`` beside
-``id = ...``), and relative file names are relative to the batch file. The
+true``, ``bound = {tendon_force = [0, 3]}``, ``emg-scale = [0.01, 5]``,
+...); a trial's keys override the defaults (its ``id`` replaces their
+``loads`` and its ``loads`` their ``id``: one choice, the source of the
+joint torques; an empty string unsets a default file), and relative file
+names are relative to the batch file. The
 options are parsed by the solve command's own argument definitions
 (:mod:`mrsolve.ocp.commands`), so a trial means what the same
 ``mrsolve solve`` command line means::
@@ -33,7 +35,10 @@ options are parsed by the solve command's own argument definitions
 Every trial is checked before any work (:func:`read_trials`,
 :func:`make_trials`): one that cannot run (an unknown key, a value an option
 cannot take, a missing file) is an :class:`InvalidTrial`, recorded as failed
-with its one-line error while the others run. :func:`run_batch` then solves
+with its one-line error while the others run. A trial that fails without
+results (invalid, or failed before solving) has the folder of an earlier
+run's results removed (its error says so): a trial's folder never holds
+results of an earlier definition of it. :func:`run_batch` then solves
 the valid ones on a ``LocalCluster`` of single-threaded worker processes, or
 on the workers of an existing scheduler; both go through one
 :class:`distributed.Client`, which gets the largest problems first (so that

@@ -8,8 +8,10 @@ import contextlib
 import csv
 import io
 import json
+import os
 import re
 import shutil
+import tempfile
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict
@@ -168,14 +170,39 @@ class _Summary:
         write_atomic(self.out / SUMMARY, json.dumps(doc, indent=1) + "\n")
 
 
-def _store(out: Path, outcome: TrialOutcome) -> TrialRow:
+def _cleared(out: Path, row: TrialRow, trial: Trial | None = None) -> TrialRow:
+    """`row` of a trial that failed without results this run, its folder of
+    an earlier run's results removed (unless they are `trial`'s own, as
+    :func:`completed_row` checks, redone with ``force``): a trial's
+    folder never holds results of an earlier definition of it. Its error
+    says so. The folder is renamed aside first (``.NAME.old.*``, as
+    :func:`~mrsolve.models.files.replace_folder` does), so a killed batch
+    leaves it whole or gone."""
+    folder = out / row.trial
+    if not (folder.is_dir() and is_output_folder(folder)):
+        return row
+    if trial is not None and completed_row(out, trial) is not None:
+        return row
+    try:
+        aside = Path(tempfile.mkdtemp(dir=out, prefix=f".{row.trial}.old."))
+        os.replace(folder, aside / row.trial)
+    except OSError as e:
+        note = f"; {row.trial}/ (an earlier run's results) stays: cannot remove it ({e})"
+    else:
+        shutil.rmtree(aside, ignore_errors=True)
+        note = f"; removed {row.trial}/ (an earlier run's results)"
+    return TrialRow(**{**asdict(row), "error": row.error + note})
+
+
+def _store(out: Path, outcome: TrialOutcome, trial: Trial | None = None) -> TrialRow:
     """Put a trial's files in place (a whole folder at once); a folder that
-    cannot be written fails the trial."""
+    cannot be written fails the trial. A trial without files (failed before
+    solving) has its earlier folder removed (:func:`_cleared`)."""
     if not outcome.files:
-        return outcome.row
+        return _cleared(out, outcome.row, trial)
     try:
         replace_folder(out / outcome.row.trial, outcome.files, is_output_folder)
     except (MrsolveError, OSError) as e:
-        r = outcome.row
-        return TrialRow(**{**asdict(r), "status": "failed", "error": _error_text(e)})
+        row = TrialRow(**{**asdict(outcome.row), "status": "failed", "error": _error_text(e)})
+        return _cleared(out, row, trial)
     return outcome.row

@@ -16,7 +16,15 @@ from mrsolve.models.files import ensure_folder
 
 from ..output import is_output_folder
 from .cluster import _client, _dask
-from .folder import _check_out, _locked, _remove_leftovers, _store, _Summary, completed_row
+from .folder import (
+    _check_out,
+    _cleared,
+    _locked,
+    _remove_leftovers,
+    _store,
+    _Summary,
+    completed_row,
+)
 from .order import _largest_first
 from .progress import BatchStatus, ProgressBar
 from .rows import TrialRow, _one_line
@@ -187,6 +195,9 @@ def run_batch(
         stack.enter_context(_locked(folder))
         _remove_leftovers(folder)
         rows, todo = _first_rows(folder, trials, force)
+        for t in trials:
+            if isinstance(t, InvalidTrial):
+                rows[t.name] = _cleared(folder, rows[t.name])
         if todo and client is None:  # made incomplete meanwhile by someone else
             client = stack.enter_context(_client(workers, scheduler))
         summary = _Summary(folder, names, scheduler or "LocalCluster", 0)
@@ -229,9 +240,10 @@ def _collect(client, todo: list[Trial], run: _Run) -> None:
             pending.discard(f)
             t = futures[f]
             try:
-                row = _store(run.folder, f.result())
+                row = _store(run.folder, f.result(), t)
             except Exception as e:
-                row = _failed(t.name, f"its task did not finish: {type(e).__name__}: {e}")
+                error = f"its task did not finish: {type(e).__name__}: {e}"
+                row = _cleared(run.folder, _failed(t.name, error), t)
             run.add(row)
             running = min(len(pending), threads)
             run.report([row], running=running, queued=len(pending) - running)

@@ -6,6 +6,7 @@ cannot run is an :class:`InvalidTrial`."""
 from __future__ import annotations
 
 import argparse
+import datetime
 import difflib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -13,7 +14,7 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-from mrsolve.models.commandline import add_flags
+from mrsolve.models.commandline import UsageError, add_flags
 from mrsolve.models.exceptions import DataFileError, MrsolveError, OptionError
 
 from ..commands import add_problem_options, add_solver_options, problem_spec, solver_options
@@ -25,8 +26,21 @@ from ..transcription import make
 
 #: Trial keys that are file names (relative ones are relative to the batch file).
 FILE_KEYS = ("model", "ik", "loads", "id", "emg", "emg-map", "us")
-#: Solve options a trial cannot set: mrsolve batch decides them.
-NOT_TRIAL_KEYS = ("out", "quiet", "debug", "compare")
+#: ``mrsolve solve``'s options a trial cannot set, and why.
+NOT_TRIAL_KEYS = {
+    "out": "mrsolve batch --out OUT sets it; each trial's results go to OUT/NAME/",
+    "quiet": "mrsolve batch sets it; its workers print nothing",
+    "debug": "a batch records each trial's error in one line; for its traceback, solve the "
+    "trial with mrsolve solve --debug",
+    "compare": "a batch solves each trial once; add a trial without emg to compare with",
+    **dict.fromkeys(
+        ("view", "no-wait"),
+        "a batch shows no viewer; view a trial's results with mrsolve view OUT/NAME",
+    ),
+}
+#: Keys that are one choice: a trial's one replaces the defaults' other
+#: (the source of the joint torques: ExternalLoads or inverse dynamics).
+ONE_CHOICE = (("loads", "id"),)
 
 
 class TrialError(MrsolveError):
@@ -125,9 +139,51 @@ class InvalidTrial:
         return f"trial {self.name!r}: {self.error}"
 
 
+def _shown(value) -> str:
+    """`value` as a batch file writes it (TOML: ``false``, ``'x'``, ``[0.01,
+    5]``, ``{value = 4}``), with what it is where that is not plain
+    (``1979-05-27 (a date)``, ``[] (an empty list)``)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float, str)):
+        return repr(value)  # nan and inf as TOML writes them; 'x' a TOML string
+    if isinstance(value, (list, tuple)):
+        return f"[{', '.join(map(_shown, value))}]" if value else "[] (an empty list)"
+    if isinstance(value, Mapping):
+        items = ", ".join(f"{k} = {_shown(v)}" for k, v in value.items())
+        return f"{{{items}}} (a table)" if value else "{} (an empty table)"
+    for kind, what in (
+        (datetime.datetime, "a date and time"),
+        (datetime.date, "a date"),
+        (datetime.time, "a time of day"),
+    ):
+        if isinstance(value, kind):
+            return f"{value.isoformat()} ({what})"
+    return f"a {type(value).__name__}"
+
+
+def _option_text(option: str, value, allowed: str) -> str:
+    """An OptionError's message with `value` shown as the batch file writes
+    it (:func:`_shown`); a missing one (None) said so."""
+    if value is None:
+        return f"no {option}; expected {allowed}"
+    return f"{option}: {_shown(value)} is not allowed; expected {allowed}"
+
+
 def _check_name(name) -> None:
     # Beside the trials' folders are the batch's summaries.
-    check_folder_name(name, "name", reserved=("summary.csv", SUMMARY))
+    try:
+        check_folder_name(name, "name", reserved=("summary.csv", SUMMARY))
+    except OptionError as e:
+        allowed = e.allowed
+        wide = [c for c in name if not c.isascii()] if isinstance(name, str) else []
+        if any(c.isalnum() for c in wide):
+            allowed += f"; letters and digits mean ASCII ones (A-Z, a-z, 0-9), not {wide[0]!r}"
+        e.allowed = allowed
+        e.args = (_option_text(e.option, name, allowed),)
+        raise
 
 
 class _TrialParser(argparse.ArgumentParser):
@@ -135,6 +191,16 @@ class _TrialParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         raise MrsolveError(message.removeprefix("argument --"))
+
+
+def _pair(value) -> str | None:
+    """``MIN,MAX`` of a TOML pair ``[MIN, MAX]`` of numbers; None if it is not one."""
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        return None
+    numbers = [v.item() if isinstance(v, np.generic) else v for v in value]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
+        return None
+    return f"{numbers[0]},{numbers[1]}"
 
 
 @cache
@@ -162,7 +228,7 @@ def _argv(trial: str, key: str, value, action: argparse.Action) -> list[str]:
     flag = f"--{key}"
 
     def refuse(what: str):
-        return TrialError(trial, f"{key} = {value!r}: expected {what}")
+        return TrialError(trial, f"{key} = {_shown(value)}: expected {what}")
 
     if isinstance(value, np.generic):  # a NumPy number of trials made in code
         value = value.item()
@@ -172,18 +238,23 @@ def _argv(trial: str, key: str, value, action: argparse.Action) -> list[str]:
         return [flag] if value else []
     if isinstance(value, bool):
         raise refuse("a value, not true or false")
-    if key == "bound":
-        if isinstance(value, Mapping):
-            items = []
-            for name, pair in value.items():
-                if not (isinstance(pair, list) and len(pair) == 2):
-                    raise refuse("a table of NAME = [MIN, MAX]")
-                items.append(f"{name}={pair[0]},{pair[1]}")
-        elif isinstance(value, list):
-            items = value
+    metavar = str(action.metavar or "")
+    if isinstance(action, argparse._AppendAction):  # bound, estimate: NAME=MIN,MAX, repeatable
+        name = metavar.partition("=")[0].rstrip("[")
+        table = f"a table of {name} = [MIN, MAX]"
+        if isinstance(value, Mapping):  # bound = {tendon_force = [0, 3]}
+            if any(_pair(pair) is None for pair in value.values()):
+                raise refuse(table)
+            items = [f"{k}={_pair(pair)}" for k, pair in value.items()]
         else:
-            items = [value]
+            items = value if isinstance(value, list) else [value]
+        if not all(isinstance(v, str) for v in items):
+            raise refuse(f"a string {metavar}, a list of them or {table}")
         return [f"{flag}={v}" for v in items]
+    if metavar == "MIN,MAX" and isinstance(value, (list, tuple)):  # emg-scale = [0.01, 5]
+        if _pair(value) is None:
+            raise refuse('two numbers, [MIN, MAX] or "MIN,MAX"')
+        value = _pair(value)
     if key in ("coordinates", "muscles") and isinstance(value, list):
         if not all(isinstance(v, str) for v in value):
             raise refuse("a list of names")
@@ -201,9 +272,7 @@ def _normalized(trial: str, table: Mapping, what: str) -> dict:
     for key, value in table.items():
         k = str(key).replace("_", "-")
         if k in NOT_TRIAL_KEYS:
-            raise TrialError(
-                trial, f"{key} cannot be set in a batch ({what}): mrsolve batch sets it"
-            )
+            raise TrialError(trial, f"{key} cannot be set in a batch ({what}): {NOT_TRIAL_KEYS[k]}")
         if k not in known:
             close = difflib.get_close_matches(k, known, n=1)
             hint = f"did you mean {close[0]!r}? " if close else ""
@@ -233,7 +302,12 @@ def make_trial(
     name = options.get("name")
     _check_name(name)
     merged = _normalized(name, dict(defaults or {}), "in [defaults]")
-    merged.update(_normalized(name, {k: v for k, v in options.items() if k != "name"}, "its own"))
+    own = _normalized(name, {k: v for k, v in options.items() if k != "name"}, "its own")
+    for keys in ONE_CHOICE:  # a trial's id replaces the defaults' loads
+        if any(k in own for k in keys):
+            for k in keys:
+                merged.pop(k, None)
+    merged.update(own)
     missing = [k for k in ("model", "ik", "coordinates") if k not in merged]
     if missing:
         raise TrialError(name, f"no {', '.join(missing)}; every trial needs model, ik, coordinates")
@@ -251,7 +325,9 @@ def make_trial(
         settings = SolveSettings(
             a.formulation or 3, a.transcription, a.intervals, a.degree, a.guess, options_
         )
-    except MrsolveError as e:
+    except OptionError as e:
+        raise TrialError(name, _option_text(e.option, e.value, e.allowed)) from None
+    except (MrsolveError, UsageError) as e:
         raise TrialError(name, str(e)) from None
     files = {"model": spec.model, "ik": spec.motion, "loads": spec.loads, "id": spec.id_file}
     files |= {
