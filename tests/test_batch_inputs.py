@@ -51,6 +51,12 @@ def _batch_command(path: Path, out: Path, *extra: str) -> list[str]:
 # ---- loads or id: one choice ----------------------------------------------------------
 
 
+def _same(path: str | None, expected: str) -> bool:
+    """The same file (a trial's paths are resolved: the data folder may be a
+    symbolic link)."""
+    return path is not None and Path(path).resolve() == Path(expected).resolve()
+
+
 @needs_data
 def test_a_trials_id_replaces_the_defaults_loads_and_back():
     loads_first = make_trials(
@@ -58,9 +64,9 @@ def test_a_trials_id_replaces_the_defaults_loads_and_back():
         gait_defaults(),
     )
     grf, with_id, both = loads_first
-    assert grf.spec.loads == GRF and grf.spec.id_file is None
+    assert _same(grf.spec.loads, GRF) and grf.spec.id_file is None
     assert isinstance(with_id, Trial), with_id
-    assert with_id.spec.id_file == ID and with_id.spec.loads is None
+    assert _same(with_id.spec.id_file, ID) and with_id.spec.loads is None
     # Both in one trial are still refused: that trial means both.
     assert isinstance(both, InvalidTrial) and "not both" in both.error
     id_first = make_trials(
@@ -68,8 +74,8 @@ def test_a_trials_id_replaces_the_defaults_loads_and_back():
         {k: v for k, v in gait_defaults().items() if k != "loads"} | {"id": ID},
     )
     inverse, with_loads = id_first
-    assert inverse.spec.id_file == ID and inverse.spec.loads is None
-    assert with_loads.spec.loads == GRF and with_loads.spec.id_file is None
+    assert _same(inverse.spec.id_file, ID) and inverse.spec.loads is None
+    assert _same(with_loads.spec.loads, GRF) and with_loads.spec.id_file is None
     # The defaults' other keys stay.
     assert with_id.spec.coordinates == grf.spec.coordinates == with_loads.spec.coordinates
 
