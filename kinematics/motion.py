@@ -121,9 +121,7 @@ def check_motion(model: Model, table: Table) -> None:
         rotational = coordinate.motion_type == "rotational"
         if rotational and not table.in_degrees:
             limit = max(DEGREES_LIKE_RADIANS, 2.0 * max(abs(v) for v in coordinate.range))
-            rows = np.flatnonzero(np.abs(table.data[:, k]) > limit)
-            if rows.size:
-                r = rows[0]
+            if (r := _first_beyond(table.data[:, k], limit)) is not None:
                 raise DataFileError(
                     where,
                     f"column {label!r} reaches {table.data[r, k]:g} at time {table.times[r]} s, "
@@ -133,9 +131,7 @@ def check_motion(model: Model, table: Table) -> None:
                 )
         degrees = table.in_degrees and rotational
         limit = IMPLAUSIBLE_COORDINATE * (180.0 / np.pi if degrees else 1.0)
-        rows = np.flatnonzero(np.abs(table.data[:, k]) > limit)
-        if rows.size:
-            r = rows[0]
+        if (r := _first_beyond(table.data[:, k], limit)) is not None:
             raise DataFileError(
                 where,
                 f"data row {r + 1} (time {table.times[r]} s), column {label!r}: "
@@ -143,6 +139,12 @@ def check_motion(model: Model, table: Table) -> None:
                 f"(coordinates beyond {IMPLAUSIBLE_COORDINATE:g} rad or m are an export "
                 "fault); fix or cut that row",
             )
+
+
+def _first_beyond(values: np.ndarray, limit: float) -> int | None:
+    """The first row whose magnitude exceeds `limit`, or None."""
+    rows = np.flatnonzero(np.abs(values) > limit)
+    return int(rows[0]) if rows.size else None
 
 
 def coordinate_values(model: Model, table: Table, *, respect_locks: bool = True) -> np.ndarray:
